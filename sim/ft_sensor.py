@@ -1,0 +1,64 @@
+"""Robotiq FT300 model on top of MuJoCo's ideal force/torque sensor.
+
+MuJoCo gives the exact interaction wrench, as the force the parent exerts on the sensor body, in the
+`ft_sensor` site frame, and ignores the `noise` attribute. A real FT300 reports the wrench applied to its
+tool side, at 100 Hz, with noise (~0.1 N), a resolution of 0.01 N / 0.001 N·m and a bias. This class adds
+exactly that, in code: sign flip, bias, Gaussian noise, quantisation, sample-and-hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim.errors import SimConfigError
+
+
+@dataclass(frozen=True)
+class FtSensorConfig:
+    """FT300 datasheet values (Robotiq FT300 specifications); bias is a per-trial random offset."""
+
+    rate_Hz: float = 100.0
+    force_noise_N: float = 0.1
+    torque_noise_Nm: float = 0.005
+    force_resolution_N: float = 0.01
+    torque_resolution_Nm: float = 0.001
+    bias_force_N: float = 2.0  # std of the random per-trial offset, removed by the controller's tare
+    bias_torque_Nm: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("rate_Hz", "force_resolution_N", "torque_resolution_Nm"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise SimConfigError(f"ft_sensor.{name}={value!r} must be a finite number > 0")
+        for name in ("force_noise_N", "torque_noise_Nm", "bias_force_N", "bias_torque_Nm"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise SimConfigError(f"ft_sensor.{name}={value!r} must be a finite number >= 0")
+
+
+class FtSensor:
+    """Sampled, noisy, quantised FT300 reading of the MuJoCo sensors `ft_force` and `ft_torque`."""
+
+    def __init__(self, model: mujoco.MjModel, cfg: FtSensorConfig, rng: np.random.Generator) -> None:
+        self._cfg = cfg
+        self._rng = rng
+        self._adr_f = model.sensor("ft_force").adr[0]
+        self._adr_t = model.sensor("ft_torque").adr[0]
+        self._period_s = 1.0 / cfg.rate_Hz
+        self._bias = np.concatenate([rng.normal(0, cfg.bias_force_N, 3), rng.normal(0, cfg.bias_torque_Nm, 3)])
+        self._noise_std = np.array([cfg.force_noise_N] * 3 + [cfg.torque_noise_Nm] * 3)
+        self._resolution = np.array([cfg.force_resolution_N] * 3 + [cfg.torque_resolution_Nm] * 3)
+        self._held = np.zeros(6)
+        self._t_sample_s = -np.inf
+
+    def read(self, data: mujoco.MjData, t_s: float) -> tuple[np.ndarray, float]:
+        """(w_sensor (6,) [N, N·m] in the sensor frame, time stamp of that sample [s])."""
+        if t_s - self._t_sample_s >= self._period_s - 1e-9:
+            ideal = -np.concatenate([data.sensordata[self._adr_f : self._adr_f + 3], data.sensordata[self._adr_t : self._adr_t + 3]])
+            noisy = ideal + self._bias + self._rng.normal(0.0, 1.0, 6) * self._noise_std
+            self._held = np.round(noisy / self._resolution) * self._resolution
+            self._t_sample_s = t_s
+        return self._held, self._t_sample_s

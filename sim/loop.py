@@ -1,0 +1,100 @@
+"""The 4 ms closed loop: operator -> hand force -> plant -> FT sensor -> controller -> delayed servo.
+
+One period k, at t = k T:
+  1. `before_period` hooks;
+  2. the operator perceives the true grip position and velocity (it applies its own delays) and returns
+     the force its hand applies at the grip;
+  3. the FT sensor is read (100 Hz sample-and-hold of the wrench after the previous period's physics);
+  4. the controller turns the measurement into joint references;
+  5. the plant queues them (servo dead time), applies the hand force and steps the physics;
+  6. `after_period` hooks get a `PeriodRecord`; the loop checks for faults and for the end of the trial.
+Hooks attach recorders and metrics without touching this loop (dm_control's vocabulary).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from sim.errors import SimConfigError
+from sim.ft_sensor import FtSensor
+from sim.plant import Plant, PlantState
+
+
+@dataclass(frozen=True)
+class LoopLimits:
+    """When the loop declares a fault or gives up."""
+
+    max_sensor_force_N: float = 300.0  # FT300 range: beyond it the sensor saturates
+    joint_limit_tol_rad: float = 0.005  # a joint this far beyond its range has hit the stop
+    timeout_margin_s: float = 5.0  # hard stop after the operator's own time limit
+
+    def __post_init__(self) -> None:
+        for name in ("max_sensor_force_N", "joint_limit_tol_rad", "timeout_margin_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise SimConfigError(f"limits.{name}={value!r} must be a finite number > 0")
+
+
+class PeriodRecord(NamedTuple):
+    k: int
+    t_s: float
+    plant: PlantState  # state at the start of the period (what the operator and controller saw)
+    operator: Any  # human_model OperatorOutput
+    w_sensor: np.ndarray  # (6,) sensor reading given to the controller
+    t_sample_s: float
+    step: Any  # controller StepResult (command + diagnostics)
+
+
+class LoopOutcome(NamedTuple):
+    end: str  # "released" | "timeout" | "fault"
+    fault: str  # "" unless end == "fault": "nonfinite_state" | "joint_limit" | "excessive_force"
+    t_end_s: float
+    periods: int
+
+
+class Hook(Protocol):
+    def before_period(self, k: int, t_s: float) -> None: ...
+
+    def after_period(self, rec: PeriodRecord) -> None: ...
+
+
+def run_loop(
+    plant: Plant,
+    sensor: FtSensor,
+    controller: Any,
+    operator: Any,
+    time_limit_s: float,
+    hooks: tuple[Hook, ...] = (),
+    limits: LoopLimits = LoopLimits(),
+) -> LoopOutcome:
+    """Run one trial from the plant's current state until release, fault or timeout."""
+    # Lazy import keeps sim/ importable for tools that only need the plant.
+    from controller.types import Measurement
+
+    T = plant.cfg.period_s
+    n_max = int(np.ceil((time_limit_s + limits.timeout_margin_s) / T - 1e-9))
+    t0 = plant.data.time
+    state = plant.state()
+    for k in range(n_max):
+        t = t0 + k * T
+        for h in hooks:
+            h.before_period(k, t)
+        out = operator.step(t - t0, state.p_world_grip, state.v_world_grip)
+        w, t_sample = sensor.read(plant.data, t)
+        step = controller.step(Measurement(t, w, t_sample, state.q_rad, state.qd_rad_s))
+        rec = PeriodRecord(k, t, state, out, w, t_sample, step)
+        state = plant.advance(step.command.q_ref_rad, step.command.qd_ref_rad_s, out.force_world_N)
+        for h in hooks:
+            h.after_period(rec)
+        if not plant.is_finite():
+            return LoopOutcome("fault", "nonfinite_state", t + T - t0, k + 1)
+        if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
+            return LoopOutcome("fault", "joint_limit", t + T - t0, k + 1)
+        if np.linalg.norm(w[:3]) > limits.max_sensor_force_N:
+            return LoopOutcome("fault", "excessive_force", t + T - t0, k + 1)
+        if out.released:
+            return LoopOutcome("released", "", t + T - t0, k + 1)
+    return LoopOutcome("timeout", "", n_max * T, n_max)

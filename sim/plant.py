@@ -1,0 +1,122 @@
+"""The simulated plant: the IRB140 in MuJoCo with its axis servos, a reference delay and the hand's force.
+
+One `advance()` covers one control period: the joint references that reach the servo are those the
+controller sent `delay_periods` periods earlier (ABB EGM shows tens of ms of dead time), and the hand
+force is held constant over the period and applied at the grip point.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from sim.errors import SimConfigError
+
+SCENE_PATH = Path(__file__).resolve().parent.parent / "models" / "irb140" / "scene.xml"
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    period_s: float = 0.004  # controller period, 250 Hz as the IRC5 open interface
+    physics_dt_s: float = 0.001  # MuJoCo step (implicitfast)
+    delay_periods: int = 3  # reference -> servo dead time, 12 ms by default
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.physics_dt_s) and 0 < self.physics_dt_s <= 0.002):
+            raise SimConfigError(f"plant.physics_dt_s={self.physics_dt_s!r} must be in (0, 0.002] s")
+        if not (np.isfinite(self.period_s) and self.period_s > 0):
+            raise SimConfigError(f"plant.period_s={self.period_s!r} must be > 0")
+        n = self.period_s / self.physics_dt_s
+        if abs(n - round(n)) > 1e-9:
+            raise SimConfigError(
+                f"plant.period_s={self.period_s} must be a whole multiple of physics_dt_s={self.physics_dt_s}"
+            )
+        if not (isinstance(self.delay_periods, int) and 0 <= self.delay_periods <= 50):
+            raise SimConfigError(f"plant.delay_periods={self.delay_periods!r} must be an integer in [0, 50]")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.period_s / self.physics_dt_s))
+
+
+class PlantState(NamedTuple):
+    t_s: float
+    q_rad: np.ndarray  # (6,)
+    qd_rad_s: np.ndarray  # (6,)
+    p_world_grip: np.ndarray  # (3,)
+    v_world_grip: np.ndarray  # (3,) linear velocity of the grip point
+
+
+class Plant:
+    """MuJoCo IRB140 scene with delayed joint references and a hand force at `grip`."""
+
+    def __init__(self, cfg: PlantConfig = PlantConfig(), scene_path: Path = SCENE_PATH) -> None:
+        self.cfg = cfg
+        self.model = mujoco.MjModel.from_xml_path(str(scene_path))
+        self.model.opt.timestep = cfg.physics_dt_s
+        self.data = mujoco.MjData(self.model)
+        self._grip = self.model.site("grip").id
+        self._handle = self.model.body("handle").id
+        self._goal_mocap = self.model.body("goal_marker").mocapid[0]
+        self._start_mocap = self.model.body("start_marker").mocapid[0]
+        self.q_min_rad = self.model.jnt_range[:6, 0].copy()
+        self.q_max_rad = self.model.jnt_range[:6, 1].copy()
+        self._jac_p = np.zeros((3, self.model.nv))
+        self._pending: deque[tuple[np.ndarray, np.ndarray]] = deque()
+        self._f_hand = np.zeros(3)
+
+    def reset(self, q_rad: np.ndarray, goal_xy: np.ndarray | None = None, start_xy: np.ndarray | None = None) -> PlantState:
+        """Place the robot at rest at `q_rad` with the servo holding it; clear the delay line."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:6] = q_rad
+        self.data.ctrl[:6] = q_rad
+        self.data.ctrl[6:12] = 0.0
+        if goal_xy is not None:
+            self.data.mocap_pos[self._goal_mocap, :2] = goal_xy
+        if start_xy is not None:
+            self.data.mocap_pos[self._start_mocap, :2] = start_xy
+        q = np.asarray(q_rad, dtype=float).copy()
+        self._pending = deque([(q, np.zeros(6))] * self.cfg.delay_periods)
+        self._f_hand = np.zeros(3)
+        mujoco.mj_forward(self.model, self.data)
+        return self.state()
+
+    def state(self) -> PlantState:
+        d = self.data
+        mujoco.mj_jacSite(self.model, d, self._jac_p, None, self._grip)
+        return PlantState(
+            d.time,
+            d.qpos[:6].copy(),
+            d.qvel[:6].copy(),
+            d.site_xpos[self._grip].copy(),
+            self._jac_p @ d.qvel,
+        )
+
+    def advance(self, q_ref_rad: np.ndarray, qd_ref_rad_s: np.ndarray, f_hand_world_N: np.ndarray) -> PlantState:
+        """Queue this period's references, apply the oldest to the servo, step one control period."""
+        self._pending.append((q_ref_rad, qd_ref_rad_s))
+        q_servo, qd_servo = self._pending.popleft()
+        d = self.data
+        d.ctrl[:6] = q_servo
+        d.ctrl[6:12] = qd_servo
+        self._f_hand = f_hand_world_N
+        # The hand pushes at the grip point: a force at the handle's COM plus its moment about the COM.
+        # (xfrc_applied, unlike qfrc_applied/mj_applyFT, is seen by the force sensor.)
+        d.xfrc_applied[self._handle, :3] = f_hand_world_N
+        d.xfrc_applied[self._handle, 3:] = np.cross(d.site_xpos[self._grip] - d.xipos[self._handle], f_hand_world_N)
+        mujoco.mj_step(self.model, d, nstep=self.cfg.substeps)
+        return self.state()
+
+    def joint_limit_violation_rad(self) -> float:
+        """How far (rad) the worst joint is beyond its range (0 when all are inside)."""
+        q = self.data.qpos[:6]
+        return float(max(np.max(self.q_min_rad - q), np.max(q - self.q_max_rad), 0.0))
+
+    def is_finite(self) -> bool:
+        d = self.data
+        return bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.qacc)))
