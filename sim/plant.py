@@ -17,6 +17,7 @@ import numpy as np
 
 from sim.errors import SimConfigError
 
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 SCENE_PATH = Path(__file__).resolve().parent.parent / "models" / "irb140" / "scene.xml"
 
 
@@ -52,11 +53,17 @@ class PlantState(NamedTuple):
     v_world_grip: np.ndarray  # (3,) linear velocity of the grip point
 
 
+def _quiet_warning(message: str) -> None:
+    """MuJoCo's default handler appends to MUJOCO_LOG.TXT in the working directory; the plant reads the
+    warning counters instead (see `is_finite`), so the text is dropped."""
+
+
 class Plant:
     """MuJoCo IRB140 scene with delayed joint references and a hand force at `grip`."""
 
     def __init__(self, cfg: PlantConfig = PlantConfig(), scene_path: Path = SCENE_PATH) -> None:
         self.cfg = cfg
+        mujoco.set_mju_user_warning(_quiet_warning)
         self.model = mujoco.MjModel.from_xml_path(str(scene_path))
         self.model.opt.timestep = cfg.physics_dt_s
         self.data = mujoco.MjData(self.model)
@@ -107,8 +114,9 @@ class Plant:
         self._f_hand = f_hand_world_N
         # The hand pushes at the grip point: a force at the handle's COM plus its moment about the COM.
         # (xfrc_applied, unlike qfrc_applied/mj_applyFT, is seen by the force sensor.)
-        d.xfrc_applied[self._handle, :3] = f_hand_world_N
-        d.xfrc_applied[self._handle, 3:] = np.cross(d.site_xpos[self._grip] - d.xipos[self._handle], f_hand_world_N)
+        rx, ry, rz = d.site_xpos[self._grip] - d.xipos[self._handle]
+        fx, fy, fz = f_hand_world_N
+        d.xfrc_applied[self._handle] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
         mujoco.mj_step(self.model, d, nstep=self.cfg.substeps)
         return self.state()
 
@@ -118,5 +126,9 @@ class Plant:
         return float(max(np.max(self.q_min_rad - q), np.max(q - self.q_max_rad), 0.0))
 
     def is_finite(self) -> bool:
+        """False once the state went non-finite or huge. MuJoCo resets the state itself when that happens
+        (and raises a BADQACC/BADQPOS/BADQVEL warning), so the warning counters are what tells."""
         d = self.data
-        return bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.qacc)))
+        if any(d.warning[int(w)].number for w in _DIVERGENCE_WARNINGS):
+            return False
+        return bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))

@@ -187,3 +187,22 @@ def test_start_configuration_places_the_grip(kin):
     p, R = kin.frame_pose(q, "grip")
     np.testing.assert_allclose(p, [0.10, -0.50, 0.45], atol=1e-8)
     np.testing.assert_allclose(R, R_WORLD_GRIP_DOWN, atol=1e-8)
+
+
+def test_a_diverging_simulation_is_detected(plant, kin):
+    """MuJoCo resets a diverged state by itself (with a warning): the plant must still report it."""
+    plant.reset(kin.home_q_rad)
+    assert plant.is_finite()
+    plant.advance(kin.home_q_rad, np.zeros(6), np.array([np.nan, 0.0, 0.0]))
+    assert not plant.is_finite()
+    plant.reset(kin.home_q_rad)  # a fresh trial starts clean
+    assert plant.is_finite()
+
+
+def test_hand_force_moment_is_applied_about_the_handle_com(plant, kin):
+    plant.reset(kin.home_q_rad)
+    f = np.array([3.0, -4.0, 5.0])
+    d = plant.data
+    r = d.site_xpos[plant._grip] - d.xipos[plant._handle]
+    plant.advance(kin.home_q_rad, np.zeros(6), f)
+    np.testing.assert_allclose(d.xfrc_applied[plant._handle], np.r_[f, np.cross(r, f)], atol=1e-12)
