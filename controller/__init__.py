@@ -1,0 +1,16 @@
+"""Hand-guiding admittance controller for the ABB IRB140: runs on a real robot (numpy, pinocchio, casadi;
+never mujoco). One concept per module:
+
+- config.py       ControllerConfig and its sections (TOML in and out, presets IAF-L/M/H and VAF)
+- types.py        Measurement, Command, Diagnostics, StepResult, Fault
+- force.py        tare, weight compensation, rotation to the world frame, low-pass, deadband
+- admittance.py   m dv/dt + d v = f, exact discretisation (eqs. 2.8, 2.15)
+- ellipsoid.py    principal axes and direction-dependent parameters (eqs. 3.1-3.6, sec. 3.3)
+- min_curvature.py  minimum-curvature path and look-ahead axis (eqs. 3.7-3.31)
+- axis_qp.py      first axis that respects the robot's limits (sec. 3.5)
+- vaf.py          parameter laws: constant (IAF) and goal-driven variable (VAF)
+- safety.py       workspace boundaries, speed cap, force limit
+- joint_refs.py   joint position/speed references from the Cartesian velocity
+- kinematics.py   Pinocchio model of the arm, sensor and handle
+- controller.py   AdmittanceController: one `step` per 4 ms period
+"""

@@ -1,0 +1,305 @@
+"""Controller configuration: frozen dataclasses validated on construction, strict TOML/dict loading.
+
+Every number is checked where it is defined; `from_dict` builds any dataclass of this project from a
+nested mapping (a parsed TOML file), rejecting unknown keys and wrong types with the offending key's
+path. `to_dict` is its inverse, so `from_dict(type(c), to_dict(c)) == c`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import tomli_w
+
+from controller.axis_qp import AxisQpConfig
+from controller.errors import ConfigError
+from controller.joint_refs import JointRefConfig
+
+T = TypeVar("T")
+
+PRESETS = ("IAF-L", "IAF-M", "IAF-H", "VAF")
+_IAF_PRESETS = {"IAF-L": (10.0, 100.0), "IAF-M": (25.0, 250.0), "IAF-H": (40.0, 400.0)}  # (m [kg], d [N·s/m])
+
+
+# --- validation helpers ------------------------------------------------------------------------
+
+
+def check_finite(name: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f"{name}={value!r} must be a finite number")
+
+
+def check_positive(name: str, value: float, allow_inf: bool = False) -> None:
+    """value > 0 (and finite unless allow_inf)."""
+    if math.isnan(value) or not value > 0 or (value == math.inf and not allow_inf):
+        valid = "in (0, inf]" if allow_inf else "> 0 and finite"
+        raise ConfigError(f"{name}={value!r} must be {valid}")
+
+
+def check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"{name}={value!r} is not valid; choose one of {', '.join(map(repr, choices))}")
+
+
+def check_less(name_lo: str, lo: float, name_hi: str, hi: float, strict: bool = True) -> None:
+    if not (lo < hi if strict else lo <= hi):
+        raise ConfigError(f"{name_lo}={lo!r} must be {'<' if strict else '<='} {name_hi}={hi!r}")
+
+
+# --- sections ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ForceConfig:
+    """Force preprocessing (controller/force.py)."""
+
+    cutoff_hz: float = 15.0  # first-order low-pass cutoff [Hz]
+    deadband_N: float = 1.0  # |f| below this: parameters held (and force zeroed, see below) [N]
+    zero_below_deadband: bool = True  # feed f = 0 to the filter below the deadband: no creep hands-off
+    range_force_N: float = 300.0  # Robotiq FT300 range, per axis [N]
+    range_torque_Nm: float = 30.0  # Robotiq FT300 range, per axis [N·m]
+    stale_timeout_s: float = 0.05  # oldest acceptable sensor sample [s]
+
+    def __post_init__(self) -> None:
+        for name in ("cutoff_hz", "deadband_N", "range_force_N", "range_torque_Nm", "stale_timeout_s"):
+            check_positive(name, getattr(self, name))
+        check_less("deadband_N", self.deadband_N, "range_force_N", self.range_force_N)
+
+
+@dataclass(frozen=True)
+class AdmittanceConfig:
+    """Which parameter law drives the filter m dv/dt + d v = f, and the constant values it may use."""
+
+    law: Literal["constant", "vaf"] = "vaf"
+    m_kg: float = 10.0  # mass of the constant law (xy when planar) [kg]
+    d_Ns_per_m: float = 100.0  # damping of the constant law (xy when planar) [N·s/m]
+    planar: bool = True  # ALGORITHM.md §7: law acts in xy, z gets m_z/d_z
+    m_z_kg: float = 25.0  # [kg]
+    d_z_Ns_per_m: float = 250.0  # [N·s/m]
+
+    def __post_init__(self) -> None:
+        check_choice("law", self.law, ("constant", "vaf"))
+        for name in ("m_kg", "d_Ns_per_m", "m_z_kg", "d_z_Ns_per_m"):
+            check_positive(name, getattr(self, name))
+
+
+@dataclass(frozen=True)
+class VafConfig:
+    """Goal-driven variable admittance law (controller/vaf.py); each stage can be switched off."""
+
+    axis: Literal["goal", "min_curvature"] = "min_curvature"  # eq. 3.2 or eq. 3.30
+    constraint_qp: bool = True  # sec. 3.5: v1 from the axis QP
+    asymmetric_damping: bool = True  # sec. 3.3: d_back behind the goal half-space
+    mass_mode: Literal["bandwidth", "ellipsoid"] = "bandwidth"
+    d_min_Ns_per_m: float = 100.0
+    d_max_Ns_per_m: float = 400.0
+    d_back_Ns_per_m: float = 400.0
+    bandwidth_rad_s: float = 10.0  # bandwidth mode: m = d / bandwidth
+    m_min_kg: float = 10.0  # ellipsoid mode
+    m_max_kg: float = 40.0  # ellipsoid mode
+    tau_s: float = 1.0  # time scale of p'(0) = tau * pdot_e (ALGORITHM.md §5)
+    goal_radius_m: float = 0.01  # closer than this to the goal: v1 frozen
+    d_rate_max_Ns_per_m_s: float = math.inf  # rate limit on d; inf = off [N·s/m per s]
+    m_rate_max_kg_s: float = math.inf  # rate limit on m in ellipsoid mode; inf = off [kg/s]
+
+    def __post_init__(self) -> None:
+        check_choice("axis", self.axis, ("goal", "min_curvature"))
+        check_choice("mass_mode", self.mass_mode, ("bandwidth", "ellipsoid"))
+        for name in (
+            "d_min_Ns_per_m",
+            "d_max_Ns_per_m",
+            "d_back_Ns_per_m",
+            "bandwidth_rad_s",
+            "m_min_kg",
+            "m_max_kg",
+            "tau_s",
+            "goal_radius_m",
+        ):
+            check_positive(name, getattr(self, name))
+        check_positive("d_rate_max_Ns_per_m_s", self.d_rate_max_Ns_per_m_s, allow_inf=True)
+        check_positive("m_rate_max_kg_s", self.m_rate_max_kg_s, allow_inf=True)
+        check_less("d_min_Ns_per_m", self.d_min_Ns_per_m, "d_max_Ns_per_m", self.d_max_Ns_per_m)
+        check_less("d_max_Ns_per_m", self.d_max_Ns_per_m, "d_back_Ns_per_m", self.d_back_Ns_per_m, strict=False)
+        check_less("m_min_kg", self.m_min_kg, "m_max_kg", self.m_max_kg)
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Limits on the reference (controller/safety.py)."""
+
+    speed_max_m_s: float = 0.25  # Cartesian speed cap on the grip reference [m/s]
+    force_limit_N: float = 150.0  # |f| above this stops motion (latched) [N]
+    force_release_N: float = 10.0  # the latch clears once |f| drops below this [N]
+    boundary_decel_m_s2: float = 5.0  # braking toward a workspace boundary (0.25 m/s stops in 6 mm) [m/s²]
+    box: bool = True  # keep the grip reference inside an axis-aligned box
+    box_min_m: tuple[float, float, float] = (-0.9, -0.9, 0.05)
+    box_max_m: tuple[float, float, float] = (0.9, 0.9, 1.2)
+    keepout_cylinder: bool = True  # keep the grip reference out of a vertical cylinder (the column)
+    cylinder_center_xy_m: tuple[float, float] = (0.0, 0.0)
+    cylinder_radius_m: float = 0.15
+
+    def __post_init__(self) -> None:
+        for name in ("speed_max_m_s", "force_limit_N", "force_release_N", "boundary_decel_m_s2", "cylinder_radius_m"):
+            check_positive(name, getattr(self, name))
+        check_less("force_release_N", self.force_release_N, "force_limit_N", self.force_limit_N)
+        for name, n in (("box_min_m", 3), ("box_max_m", 3), ("cylinder_center_xy_m", 2)):
+            value = getattr(self, name)
+            if len(value) != n:
+                raise ConfigError(f"{name}={value!r} must hold {n} numbers")
+            for i, x in enumerate(value):
+                check_finite(f"{name}[{i}]", x)
+        for i, (lo, hi) in enumerate(zip(self.box_min_m, self.box_max_m)):
+            check_less(f"box_min_m[{i}]", lo, f"box_max_m[{i}]", hi)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the controller needs; `ControllerConfig.preset(name)` gives the campaign's techniques."""
+
+    period_s: float = 0.004  # control period T (250 Hz, the IRC5 interface) [s]
+    force: ForceConfig = field(default_factory=ForceConfig)
+    admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
+    vaf: VafConfig = field(default_factory=VafConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    qp: AxisQpConfig = field(default_factory=AxisQpConfig)
+    joint_refs: JointRefConfig = field(default_factory=JointRefConfig)
+
+    def __post_init__(self) -> None:
+        check_positive("period_s", self.period_s)
+        nyquist_hz = 0.5 / self.period_s
+        if not self.force.cutoff_hz < nyquist_hz:
+            raise ConfigError(
+                f"force.cutoff_hz={self.force.cutoff_hz!r} must be < the Nyquist frequency {nyquist_hz:g} Hz "
+                f"of period_s={self.period_s!r}"
+            )
+        check_less("safety.force_limit_N", self.safety.force_limit_N, "force.range_force_N", self.force.range_force_N)
+        qp_planar = getattr(self.qp, "planar", self.admittance.planar)
+        if qp_planar != self.admittance.planar:
+            raise ConfigError(f"qp.planar={qp_planar!r} must equal admittance.planar={self.admittance.planar!r}")
+
+    @classmethod
+    def preset(cls, name: str) -> ControllerConfig:
+        """The thesis's techniques: 'IAF-L', 'IAF-M', 'IAF-H' (constant m, d) or 'VAF' (all stages on)."""
+        if name == "VAF":
+            return cls()
+        if name not in _IAF_PRESETS:
+            raise ConfigError(f"unknown preset {name!r}; available: {', '.join(PRESETS)}")
+        m_kg, d_Ns_per_m = _IAF_PRESETS[name]
+        return cls(admittance=AdmittanceConfig(law="constant", m_kg=m_kg, d_Ns_per_m=d_Ns_per_m))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ControllerConfig:
+        return from_dict(cls, data)
+
+    @classmethod
+    def loads(cls, text: str) -> ControllerConfig:
+        """From TOML text."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"invalid TOML: {exc}") from None
+        return from_dict(cls, data)
+
+    @classmethod
+    def load(cls, path: str | Path) -> ControllerConfig:
+        """From a TOML file."""
+        return cls.loads(Path(path).read_text(encoding="utf-8"))
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_dict(self)
+
+    def dumps(self) -> str:
+        """As TOML text that `loads` turns back into an equal config."""
+        return tomli_w.dumps(to_dict(self))
+
+
+# --- generic strict (de)serialisation ---------------------------------------------------------
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
+    """Build the dataclass `cls` from a nested mapping; missing keys take their defaults.
+
+    Raises ConfigError for unknown keys (listing the valid ones), wrong types and invalid values,
+    naming the key's dotted path.
+    """
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    label = where or cls.__name__
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{label}: expected a table of settings, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        raise ConfigError(
+            f"{label}: unknown key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(names)}"
+        )
+    kwargs = {k: _convert(hints[k], v, f"{where}.{k}" if where else k) for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}" if where else str(exc)) from None
+    except (ValueError, TypeError) as exc:  # a section written by someone else may raise plain ValueError
+        raise ConfigError(f"{label}: {exc}") from None
+
+
+def _convert(tp: Any, value: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, where)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}={value!r} must be true or false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}={value!r} must be an integer")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}={value!r} must be a number")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}={value!r} must be a string")
+        return value
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{where}={value!r} is not valid; choose one of {', '.join(map(repr, choices))}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where}={value!r} must be a list")
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], x, f"{where}[{i}]") for i, x in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where}={value!r} must hold {len(args)} items")
+        return tuple(_convert(a, x, f"{where}[{i}]") for i, (a, x) in enumerate(zip(args, value)))
+    if origin in (typing.Union, types.UnionType):
+        raise TypeError(f"{where}: optional/union settings are not supported (TOML has no null)")
+    raise TypeError(f"{where}: unsupported setting type {tp!r}")
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    """A dataclass as nested dicts of TOML-writable values (tuples become lists)."""
+    if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
+        raise TypeError(f"{obj!r} is not a dataclass instance")
+    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        return to_dict(value)
+    if isinstance(value, tuple | list):
+        return [_plain(x) for x in value]
+    return value

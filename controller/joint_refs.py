@@ -1,0 +1,236 @@
+"""Joint references from the Cartesian reference velocity of the grip (ALGORITHM.md §9).
+
+Every period the velocity [v; 0] (the grip's linear velocity, zero angular velocity: the handle
+holds its orientation) is mapped to joint speeds by a small box-constrained QP,
+
+    min_qd  |J qd - [v; 0]|²_W + lambda |qd|²,   W = diag(1, 1, 1, w, w, w)
+    s.t.    lo <= qd <= hi
+
+and integrated: q_ref_next = q_ref + qd T. The bounds, per joint i, with remaining distances
+d_up = q_max - margin - q_ref and d_down = q_ref - (q_min + margin):
+
+    lo_lim = -cap(d_down),  hi_lim = cap(d_up)          position and speed limits
+    lo     = clip(qd_prev - a T, lo_lim, hi_lim)         acceleration limit, subordinate to the
+    hi     = clip(qd_prev + a T, lo_lim, hi_lim)         limits (clip is monotone: lo <= hi)
+
+with s = speed_scale, a = qd_max / accel_time_s, and cap(d) the speed allowed toward a limit d
+away: min(s qd_max, the largest speed from which the joint stops within d, slowing by a_b T per
+period), with the braking deceleration a_b = (s qd_max)²/(2 b), b = brake_distance_rad. Writing
+x = d/(a_b T²), n = floor(sqrt(1/4 + 2x) - 1/2) (whole braking periods) and
+f = (x - n(n+1)/2)/(n+1) in [0, 1):
+
+    cap(d) = min(s qd_max, a_b T (n + f))
+
+Riding the cap, the speed drops by exactly a_b T per period and the joint stops on the margin
+without overshoot (a continuous sqrt(2 a_b d) profile drops by up to 2 a_b T in the last periods).
+The constructor requires a_b <= a, so the acceleration bound is never overridden. A state already
+inside the margin may not go deeper but may come back. Near a singularity the damping and the
+bounds slow the robot down instead of letting a joint whip round.
+
+After the QP the speeds are clipped to [lo, hi] and q_ref_next to [q_min, q_max] as a last
+safety net (q_ref is expected inside [q_min, q_max]; the generator's own output always is).
+A non-finite v is treated as v = 0 (brake to a stop at the acceleration limit); a non-finite or
+huge (>= 1e6) J as J = 0 (every joint brakes on its own; v_achieved reported as zeros); a solver
+failure brakes too; |v| above 10 m/s is scaled down to 10 m/s. All but the last set `limited`.
+A non-finite q_ref repeats the last output at rest (there is nothing else safe to send).
+"""
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from controller.axis_qp import SOLVERS, check_joint_limits, qpsol_options
+from controller.errors import ConfigError, ControllerError
+
+_N_JOINTS = 6
+_V_MAX_M_S = 10.0  # larger requests are scaled down to this (the IRB140 cannot follow either)
+_INPUT_MAX = 1e6  # a q_ref or J entry this large (or non-finite) is bad input
+_BOUND_TOL = 1e-9  # [rad/s]: a speed this close to lo or hi counts as limited
+_VIOLATION_TOL = 1e-6  # [rad/s]: a solver answer further outside [lo, hi] is rejected
+
+
+@dataclass(frozen=True)
+class JointRefConfig:
+    """Settings of the joint reference generator (defaults for the IRB140)."""
+
+    solver: str = "daqp"
+    damping_m2: float = 1e-4  # lambda on |qd|² [m²]
+    margin_rad: float = math.radians(5.0)  # references stay this far inside every joint limit [rad]
+    speed_scale: float = 1.0  # s: fraction of qd_max allowed
+    brake_distance_rad: float = 0.4  # b: full speed toward a limit brakes to 0 over this [rad]
+    accel_time_s: float = 0.1  # time from rest to full speed: a_i = qd_max_i / accel_time_s [s]
+    orientation_weight_m2: float = 100.0  # w: 1 rad/s of rotation costs like sqrt(w) m/s of position [m²]
+
+    def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"solver={self.solver!r} is not supported; valid: {', '.join(SOLVERS)}")
+        for name in ("damping_m2", "brake_distance_rad", "accel_time_s", "orientation_weight_m2"):
+            value = getattr(self, name)
+            if not (value > 0.0 and math.isfinite(value)):
+                raise ConfigError(f"{name}={value} must be finite and > 0")
+        if not (self.margin_rad >= 0.0 and math.isfinite(self.margin_rad)):
+            raise ConfigError(f"margin_rad={self.margin_rad} must be finite and >= 0")
+        if not 0.0 < self.speed_scale <= 1.0:
+            raise ConfigError(f"speed_scale={self.speed_scale} must be in (0, 1]")
+
+
+class JointRefResult(NamedTuple):
+    """Joint references for the next period."""
+
+    q_ref_next_rad: np.ndarray  # (6,)
+    qd_ref_rad_s: np.ndarray  # (6,)
+    v_achieved_m_s: np.ndarray  # (3,) J_p qd, the grip velocity the references realise
+    limited: bool  # a bound was active, an input was unusable or the solver failed
+
+
+class JointReferenceGenerator:
+    """Maps the grip's reference velocity to joint position and speed references."""
+
+    def __init__(
+        self,
+        cfg: JointRefConfig,
+        q_min_rad: np.ndarray,
+        q_max_rad: np.ndarray,
+        qd_max_rad_s: np.ndarray,
+        period_s: float,
+    ) -> None:
+        self._q_min, self._q_max, qd_max = check_joint_limits(q_min_rad, q_max_rad, qd_max_rad_s, cfg.margin_rad)
+        if not (period_s > 0.0 and math.isfinite(period_s)):
+            raise ConfigError(f"period_s={period_s} must be finite and > 0")
+        # Braking at (s qd_max)²/(2b) must not need more than the acceleration limit qd_max/accel_time_s.
+        b_min = float(np.max(cfg.speed_scale**2 * qd_max * cfg.accel_time_s / 2.0))
+        if cfg.brake_distance_rad < b_min:
+            raise ConfigError(
+                f"brake_distance_rad={cfg.brake_distance_rad} must be >= {b_min:.4f}: the fastest joint "
+                f"cannot stop within it at accel_time_s={cfg.accel_time_s}, speed_scale={cfg.speed_scale}"
+            )
+        self.cfg = cfg
+        self._period_s = period_s
+        self._accel_step = qd_max / cfg.accel_time_s * period_s  # (6,) largest speed change per period [rad/s]
+        function = _build(cfg, self._q_min, self._q_max, qd_max, period_s)
+        # Inputs: P = [q_ref (6), J row-major (36), v (3)], qd_prev (6).
+        self._p = np.zeros(45)
+        self._q, self._v = self._p[0:6], self._p[42:45]
+        self._J_flat = self._p[6:42]
+        self._J = self._J_flat.reshape(6, 6)
+        self._qd_prev = np.zeros(_N_JOINTS)
+        # Outputs: qd, lo, hi, info = [number of speeds at a bound, worst bound violation].
+        self._qd = np.zeros(_N_JOINTS)
+        self._lo, self._hi = np.zeros(_N_JOINTS), np.zeros(_N_JOINTS)
+        self._info = np.zeros(2)
+        self._buffer, self._eval = function.buffer()
+        for i, array in enumerate((self._p, self._qd_prev)):
+            self._buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate((self._qd, self._lo, self._hi, self._info)):
+            self._buffer.set_res(i, memoryview(array))
+        self._function = function  # keeps the buffer's Function alive
+        self._q_last: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous joint speeds (start from rest) and the last output."""
+        self._qd_prev[:] = 0.0
+        self._q_last = None
+
+    def step(self, q_ref_rad: np.ndarray, J_grip: np.ndarray, v_world_grip_ref: np.ndarray) -> JointRefResult:
+        """References for the next period from q_ref, J_grip (6, 6) [linear; angular] and v (3,) [m/s]."""
+        if q_ref_rad.shape != (6,) or J_grip.shape != (6, 6) or v_world_grip_ref.shape != (3,):
+            raise ControllerError(
+                f"expected q_ref (6,), J (6, 6), v (3,); got {q_ref_rad.shape}, {J_grip.shape}, {v_world_grip_ref.shape}"
+            )
+        self._q[:] = q_ref_rad
+        if not float(np.abs(self._q).max()) < _INPUT_MAX:  # False for NaN too
+            return self._hold()
+        bad_input = False
+        self._J[:] = J_grip
+        if not float(np.abs(self._J_flat).max()) < _INPUT_MAX:
+            self._J[:] = 0.0
+            bad_input = True
+        vx, vy, vz = v_world_grip_ref.tolist()
+        v_norm = math.hypot(vx, vy, vz)
+        if not math.isfinite(v_norm):
+            self._v[:] = 0.0
+            bad_input = True
+        else:
+            scale = min(1.0, _V_MAX_M_S / v_norm) if v_norm > 0.0 else 1.0
+            self._v[:] = (vx * scale, vy * scale, vz * scale)
+        try:
+            self._eval()
+            # qrqp can report success with an answer outside the box (CasADi's fmax drops NaN).
+            solved = (
+                self._buffer.ret() == 0
+                and self._info[1] <= _VIOLATION_TOL
+                and float(np.abs(self._qd).max()) < _INPUT_MAX  # False for NaN too
+            )
+        except RuntimeError:  # never let a solver error reach the loop; lo, hi are stale then
+            solved = False
+            self._lo[:] = self._qd_prev - self._accel_step
+            self._hi[:] = self._qd_prev + self._accel_step
+        if not solved:  # brake at the acceleration limit
+            self._qd[:] = 0.0
+        # Safety net (np.minimum/np.maximum: np.clip costs 3x more at this size).
+        qd = np.minimum(np.maximum(self._qd, self._lo), self._hi)
+        q_next = np.minimum(np.maximum(self._q + qd * self._period_s, self._q_min), self._q_max)
+        qd = (q_next - self._q) / self._period_s
+        self._qd_prev[:] = qd
+        self._q_last = q_next
+        limited = bad_input or not solved or bool(self._info[0] > 0.5)
+        return JointRefResult(q_next, qd, self._J[0:3] @ qd, limited)
+
+    def _hold(self) -> JointRefResult:
+        """Non-finite q_ref: repeat the last output at rest."""
+        if self._q_last is None:
+            raise ControllerError("q_ref_rad is not finite and there is no previous reference to hold")
+        self._qd_prev[:] = 0.0
+        return JointRefResult(self._q_last.copy(), np.zeros(_N_JOINTS), np.zeros(3), True)
+
+
+def _build(
+    cfg: JointRefConfig, q_min: np.ndarray, q_max: np.ndarray, qd_max: np.ndarray, period_s: float
+) -> ca.Function:
+    """CasADi Function (P, qd_prev) -> (qd, lo, hi, [n_limited, violation])."""
+    P = ca.SX.sym("P", 45)
+    qd_prev = ca.SX.sym("qd_prev", _N_JOINTS)
+    qd = ca.SX.sym("qd", _N_JOINTS)
+    q = P[0:6]
+    J = ca.reshape(P[6:42], 6, 6).T  # numpy row-major -> CasADi column-major
+    v = P[42:45]
+
+    speed = cfg.speed_scale * qd_max  # (6,) [rad/s]
+    accel_step = qd_max / cfg.accel_time_s * period_s  # (6,) largest speed change per period [rad/s]
+    brake_step = speed**2 / (2.0 * cfg.brake_distance_rad) * period_s  # (6,) a_b T [rad/s]
+
+    def cap(d: ca.SX) -> ca.SX:
+        x = ca.fmax(d, 0.0) / (brake_step * period_s)  # distance in units of a_b T²
+        n = ca.floor(ca.sqrt(0.25 + 2.0 * x) - 0.5)  # whole braking periods
+        f = ca.fmin(ca.fmax((x - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0), 1.0)
+        return ca.fmin(speed, brake_step * (n + f))
+
+    lo_lim = -cap(q - (q_min + cfg.margin_rad))
+    hi_lim = cap(q_max - cfg.margin_rad - q)
+    lo = ca.fmin(ca.fmax(qd_prev - accel_step, lo_lim), hi_lim)
+    hi = ca.fmin(ca.fmax(qd_prev + accel_step, lo_lim), hi_lim)
+
+    weights = ca.DM([1.0, 1.0, 1.0] + [cfg.orientation_weight_m2] * 3)
+    error = J @ qd - ca.vertcat(v, 0.0, 0.0, 0.0)  # (6,) twist error [m/s; rad/s]
+    cost = ca.dot(weights, error * error) + cfg.damping_m2 * ca.sumsqr(qd)
+    solver = ca.qpsol("joint_refs_qp", cfg.solver, {"x": qd, "p": P, "f": cost}, qpsol_options(cfg.solver))
+    bounds = ca.Function("joint_ref_bounds", [P, qd_prev], [lo, hi])
+
+    x = ca.SX.sym("x", _N_JOINTS)
+    n_limited = ca.sum1((x - lo <= _BOUND_TOL) + (hi - x <= _BOUND_TOL))
+    violation = ca.mmax(ca.vertcat(lo - x, x - hi, 0.0))
+    check = ca.Function("joint_ref_check", [P, qd_prev, x], [ca.vertcat(n_limited, violation)])
+
+    P_mx, qd_prev_mx = ca.MX.sym("P", 45), ca.MX.sym("qd_prev", _N_JOINTS)
+    lo_mx, hi_mx = bounds(P_mx, qd_prev_mx)
+    sol = solver(x0=qd_prev_mx, p=P_mx, lbx=lo_mx, ubx=hi_mx)
+    return ca.Function(
+        "joint_refs_step",
+        [P_mx, qd_prev_mx],
+        [sol["x"], lo_mx, hi_mx, check(P_mx, qd_prev_mx, sol["x"])],
+        ["P", "qd_prev"],
+        ["qd", "lo", "hi", "info"],
+    )

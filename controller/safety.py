@@ -1,0 +1,128 @@
+"""Limits on the Cartesian reference: workspace boundaries, a speed cap and a force limit.
+
+- Workspace: the grip's position reference p_ref may not leave an axis-aligned box nor enter a
+  vertical keep-out cylinder (the robot's column). The velocity component toward a boundary
+  is limited so that the reference brakes at `boundary_decel_m_s2` and stops on it (then slides
+  along it). The joint references realise v only approximately, so a reference that has drifted
+  beyond a boundary by at most RECOVER_M is sent back onto it; from further out, motion back
+  toward the allowed region is allowed, deeper motion is not. The box is applied last, so it
+  wins where it cuts into the cylinder's neighbourhood (the defaults are far apart).
+- Speed cap: |v| <= speed_max, scaling the whole vector (direction kept), applied after the
+  boundaries: scaling by a factor in [0, 1] never makes a velocity cross a boundary it did
+  not cross before.
+- Force limit: |f| > force_limit stops motion; the fault is latched until |f| drops below
+  force_release (the operator lets go) or the controller is reset.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from controller.config import SafetyConfig
+from controller.min_curvature import Vec3
+
+RECOVER_M = 1e-3  # a reference at most this far beyond a boundary is sent back onto it [m]
+
+
+class SafeVelocity(NamedTuple):
+    v_m_s: Vec3
+    speed_capped: bool
+    workspace_clipped: bool
+
+
+def cap_speed(v: Vec3, speed_max_m_s: float) -> tuple[Vec3, bool]:
+    """Scale v down to |v| <= speed_max (direction kept); (v, whether it was scaled)."""
+    n = math.hypot(*v)
+    if n <= speed_max_m_s:
+        return v, False
+    k = speed_max_m_s / n
+    return (v[0] * k, v[1] * k, v[2] * k), True
+
+
+def allowed_speed(gap_m: float, period_s: float, decel_m_s2: float) -> float:
+    """Largest speed toward a boundary `gap_m` away (negative: beyond it).
+
+    In front of it: the speed from which slowing by a T per period covers exactly the gap,
+    a T (sqrt(1/4 + 2 gap/(a T²)) - 1/2) (≈ sqrt(2 a gap) far away), and at most gap/T: the
+    reference brakes at a = `decel_m_s2` and stops on the boundary (the joint references are
+    acceleration-limited: a stop within one period would overshoot). Beyond it by at most
+    RECOVER_M: gap/T < 0, back onto the boundary (this removes the drift of joint references
+    that realise v only approximately). Further out: 0, never deeper, and no large motion
+    nobody asked for.
+    """
+    if gap_m >= 0.0:
+        aT = decel_m_s2 * period_s
+        return min(gap_m / period_s, aT * (math.sqrt(0.25 + 2.0 * gap_m / (aT * period_s)) - 0.5))
+    if gap_m >= -RECOVER_M:
+        return gap_m / period_s
+    return 0.0
+
+
+def clip_to_box(
+    p: Vec3, v: Vec3, box_min: Vec3, box_max: Vec3, period_s: float, decel_m_s2: float
+) -> tuple[Vec3, bool]:
+    """Per axis -allowed(p_i - min_i) <= v_i <= allowed(max_i - p_i): the reference slides along the faces."""
+    out = [0.0, 0.0, 0.0]
+    for i in range(3):
+        hi = allowed_speed(box_max[i] - p[i], period_s, decel_m_s2)
+        lo = -allowed_speed(p[i] - box_min[i], period_s, decel_m_s2)
+        out[i] = max(min(v[i], hi), lo)
+    clipped = out[0] != v[0] or out[1] != v[1] or out[2] != v[2]
+    return (out[0], out[1], out[2]), clipped
+
+
+def clip_to_cylinder(
+    p: Vec3, v: Vec3, center_xy: tuple[float, float], radius_m: float, period_s: float, decel_m_s2: float
+) -> tuple[Vec3, bool]:
+    """Keep the horizontal distance to the cylinder's axis >= radius: the inward radial speed is
+    at most allowed(distance - radius); tangential and vertical parts pass."""
+    dx, dy = p[0] - center_xy[0], p[1] - center_xy[1]
+    rho = math.hypot(dx, dy)
+    if rho < 1e-9:  # on the axis: no radial direction, stop horizontal motion
+        return (0.0, 0.0, v[2]), v[0] != 0.0 or v[1] != 0.0
+    nx, ny = dx / rho, dy / rho
+    v_radial = v[0] * nx + v[1] * ny
+    v_radial_min = -allowed_speed(rho - radius_m, period_s, decel_m_s2)
+    if v_radial >= v_radial_min:
+        return v, False
+    k = v_radial_min - v_radial
+    return (v[0] + k * nx, v[1] + k * ny, v[2]), True
+
+
+class Safety:
+    """The workspace, speed and force limits of one controller."""
+
+    def __init__(self, cfg: SafetyConfig, period_s: float) -> None:
+        self.cfg = cfg
+        self.period_s = period_s
+        self._force_latched = False
+
+    @property
+    def force_latched(self) -> bool:
+        return self._force_latched
+
+    def reset(self) -> None:
+        self._force_latched = False
+
+    def force_fault(self, f_norm_N: float) -> bool:
+        """Update the latch with the current |f|; True while motion must stop."""
+        if f_norm_N > self.cfg.force_limit_N:
+            self._force_latched = True
+        elif f_norm_N < self.cfg.force_release_N:
+            self._force_latched = False
+        return self._force_latched
+
+    def limit_velocity(self, p_ref: Vec3, v: Vec3) -> SafeVelocity:
+        """The velocity the reference at p_ref may take this period."""
+        cfg, T = self.cfg, self.period_s
+        a = cfg.boundary_decel_m_s2
+        box = cyl = False
+        if cfg.box:
+            v, box = clip_to_box(p_ref, v, cfg.box_min_m, cfg.box_max_m, T, a)
+        if cfg.keepout_cylinder:
+            v, cyl = clip_to_cylinder(p_ref, v, cfg.cylinder_center_xy_m, cfg.cylinder_radius_m, T, a)
+            if cyl and cfg.box:  # the cylinder's outward push may cross a face: the box has the last word
+                v, _ = clip_to_box(p_ref, v, cfg.box_min_m, cfg.box_max_m, T, a)
+        v, capped = cap_speed(v, cfg.speed_max_m_s)
+        return SafeVelocity(v, capped, box or cyl)

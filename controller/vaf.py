@@ -1,0 +1,199 @@
+"""Admittance parameter laws: constant (the IAF presets) and goal-driven variable (the VAF).
+
+The VAF (ALGORITHM.md §2-§7), once per period:
+1. desired axis r: toward the goal (eq. 3.2) or along the minimum-curvature path (eq. 3.30);
+2. v1: r corrected by the axis QP for joint limits and workspace zones (sec. 3.5, §6), or r itself;
+3. c = u·v1 with u the unit force (horizontal in the planar variant, §7);
+4. d from the damping ellipsoid (symmetric, or asymmetric half-ellipsoids, sec. 3.3), m from
+   the mass ellipsoid or m = d / ω_b (bandwidth mode);
+5. optional rate limit on d, and on m in ellipsoid mode (in bandwidth mode m follows d).
+Choices the thesis leaves open:
+- p_e is the measured grip position; ṗ_e for the path is the filter's reference velocity (smooth,
+  no differentiation of measured positions).
+- Closer to the goal than `goal_radius_m` (horizontal distance if planar), v1 is frozen at its
+  last value (the goal direction is undefined there): pushing back out is "behind" and meets
+  d_back, so braking at the goal is resisted. A task starting inside the goal radius keeps the
+  start-to-goal direction (world x if they coincide) until the grip leaves the radius.
+- Below the force deadband (horizontal force if planar) u is undefined: m, d and c are held.
+- Before the first push the parameters are the cross-axis values (d_max), the conservative ones.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from controller.axis_qp import AxisQp
+from controller.config import VafConfig
+from controller.ellipsoid import Axes, asymmetric_damping, ellipsoid_parameter, principal_axes
+from controller.errors import ConfigError
+from controller.kinematics import KinematicState
+from controller.min_curvature import Vec3, goal_axis, min_curvature_axis
+
+_NO_AXIS: Vec3 = (0.0, 0.0, 0.0)
+
+
+class LawOutput(NamedTuple):
+    m_xy_kg: float
+    d_xy_Ns_per_m: float
+    m_z_kg: float
+    d_z_Ns_per_m: float
+    v1: Vec3  # unit easy axis; zeros for the constant law
+    s_bar: float  # eq. 3.31 look-ahead (1.0 for the goal axis)
+    c: float  # cosine between force and v1
+    qp_status: str  # the QP's status, or "off" / "at_goal"
+    qp_solve_us: float
+    qp_active: tuple[str, ...]
+
+
+class ParameterLaw(Protocol):
+    """What the controller asks of a law every period."""
+
+    @property
+    def last(self) -> LawOutput:
+        """The output of the last update (the initial parameters after reset)."""
+        ...
+
+    def reset(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None: ...
+
+    def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None: ...
+
+    def update(
+        self, f_world_N: np.ndarray, v_ref_m_s: Vec3, q_rad: np.ndarray, kin: KinematicState
+    ) -> LawOutput: ...
+
+
+class ConstantLaw:
+    """Invariant admittance filter (IAF): the same m, d every period."""
+
+    def __init__(self, m_xy_kg: float, d_xy_Ns_per_m: float, m_z_kg: float, d_z_Ns_per_m: float) -> None:
+        self._out = LawOutput(m_xy_kg, d_xy_Ns_per_m, m_z_kg, d_z_Ns_per_m, _NO_AXIS, 0.0, 0.0, "off", 0.0, ())
+
+    @property
+    def last(self) -> LawOutput:
+        return self._out
+
+    def reset(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
+        """Nothing to reset: the law has no state."""
+
+    def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
+        """The constant law ignores the goal."""
+
+    def update(
+        self, f_world_N: np.ndarray, v_ref_m_s: Vec3, q_rad: np.ndarray, kin: KinematicState
+    ) -> LawOutput:
+        return self._out
+
+
+class VariableAdmittanceLaw:
+    """The goal-driven VAF; `planar` selects the horizontal-ellipse variant of §7."""
+
+    def __init__(
+        self,
+        cfg: VafConfig,
+        planar: bool,
+        m_z_kg: float,
+        d_z_Ns_per_m: float,
+        deadband_N: float,
+        period_s: float,
+        axis_qp: AxisQp | None,
+    ) -> None:
+        if cfg.constraint_qp and axis_qp is None:
+            raise ConfigError("vaf.constraint_qp=True needs an AxisQp; pass one or set constraint_qp=False")
+        self.cfg = cfg
+        self.planar = planar
+        self._m_z_kg = m_z_kg
+        self._d_z_Ns_per_m = d_z_Ns_per_m
+        self._deadband_N = deadband_N
+        self._qp = axis_qp if cfg.constraint_qp else None
+        self._dd_max = cfg.d_rate_max_Ns_per_m_s * period_s  # largest change of d in one period
+        self._dm_max = cfg.m_rate_max_kg_s * period_s
+        self.reset(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+
+    @property
+    def last(self) -> LawOutput:
+        return self._last
+
+    @property
+    def axes(self) -> Axes:
+        """The ellipsoid's principal axes at the last update (for display)."""
+        return self._axes
+
+    def reset(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
+        """Start a task at p_world_grip toward goal_world; parameters start at the cross-axis values."""
+        self._d = self.cfg.d_max_Ns_per_m
+        self._m = self._mass(0.0, self._d)
+        self._c = 0.0
+        self._v1: Vec3 = (1.0, 0.0, 0.0)
+        self.set_goal(p_world_grip, goal_world)
+        self._v1 = goal_axis(self._p_start, self._p_goal, self._v1)
+        self._axes = principal_axes(self._v1)
+        m_z, d_z = self._z_parameters()
+        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, 0.0, 0.0, "off", 0.0, ())
+
+    def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
+        """New goal; the task (p_0 of eq. 3.31) starts where the grip is now."""
+        self._p_start = self._project(p_world_grip.tolist())
+        self._p_goal = self._project(goal_world.tolist())
+
+    def update(
+        self, f_world_N: np.ndarray, v_ref_m_s: Vec3, q_rad: np.ndarray, kin: KinematicState
+    ) -> LawOutput:
+        """One period: axis, then parameters from the force direction."""
+        cfg = self.cfg
+        p_e = self._project(kin.p_world_grip.tolist())
+        s_bar, qp_status, qp_us, qp_active = 1.0, "off", 0.0, ()
+        if math.dist(p_e, self._p_goal) < cfg.goal_radius_m:
+            qp_status = "at_goal"  # v1 frozen
+        else:
+            if cfg.axis == "goal":
+                r = goal_axis(p_e, self._p_goal, self._v1)  # eq. 3.2
+            else:
+                pdot_e = self._project(v_ref_m_s)
+                r, s_bar, _ = min_curvature_axis(p_e, pdot_e, self._p_start, self._p_goal, cfg.tau_s, self._v1)
+            if self._qp is None:
+                self._v1 = r
+            else:
+                res = self._qp.solve(q_rad, kin.J_grip, np.array(r), kin.p_world_grip, kin.p_world_shoulder)
+                self._v1 = tuple(res.v1.tolist())
+                qp_status, qp_us, qp_active = res.status, res.solve_us, res.active
+        self._axes = principal_axes(self._v1, self._axes.v2)
+
+        fx, fy, fz = f_world_N.tolist()
+        if self.planar:
+            fz = 0.0
+        f_norm = math.hypot(fx, fy, fz)
+        if f_norm >= self._deadband_N:  # else: u undefined, parameters held
+            v1x, v1y, v1z = self._v1
+            self._c = max(-1.0, min(1.0, (fx * v1x + fy * v1y + fz * v1z) / f_norm))
+            if cfg.asymmetric_damping:
+                d = asymmetric_damping(self._c, cfg.d_min_Ns_per_m, cfg.d_max_Ns_per_m, cfg.d_back_Ns_per_m)
+            else:
+                d = ellipsoid_parameter(self._c, cfg.d_min_Ns_per_m, cfg.d_max_Ns_per_m)  # eq. 3.6
+            self._d = min(max(d, self._d - self._dd_max), self._d + self._dd_max)
+            if cfg.mass_mode == "bandwidth":
+                self._m = self._mass(self._c, self._d)  # follows the (rate-limited) d: d/m stays ω_b
+            else:
+                m = self._mass(self._c, self._d)
+                self._m = min(max(m, self._m - self._dm_max), self._m + self._dm_max)
+        m_z, d_z = self._z_parameters()
+        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, s_bar, self._c, qp_status, qp_us, qp_active)
+        return self._last
+
+    def _z_parameters(self) -> tuple[float, float]:
+        """(m_z, d_z): constant if planar (§7), else the law's own."""
+        if self.planar:
+            return self._m_z_kg, self._d_z_Ns_per_m
+        return self._m, self._d
+
+    def _mass(self, c: float, d: float) -> float:
+        if self.cfg.mass_mode == "bandwidth":
+            return d / self.cfg.bandwidth_rad_s  # m = d / ω_b
+        return ellipsoid_parameter(c, self.cfg.m_min_kg, self.cfg.m_max_kg)  # eq. 3.6, symmetric mass
+
+    def _project(self, p: list[float] | Vec3) -> Vec3:
+        """The plane the law works in: xy (z = 0) if planar, else all of R³."""
+        x, y, z = p
+        return (x, y, 0.0) if self.planar else (x, y, z)
