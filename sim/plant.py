@@ -94,7 +94,11 @@ class Plant:
         return self.state()
 
     def state(self) -> PlantState:
+        """The state after the last step. mj_step leaves positions computed before its final integration,
+        so the kinematics are refreshed first (the grip would otherwise be one substep old)."""
         d = self.data
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
         mujoco.mj_jacSite(self.model, d, self._jac_p, None, self._grip)
         return PlantState(
             d.time,

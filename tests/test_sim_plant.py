@@ -206,3 +206,15 @@ def test_hand_force_moment_is_applied_about_the_handle_com(plant, kin):
     r = d.site_xpos[plant._grip] - d.xipos[plant._handle]
     plant.advance(kin.home_q_rad, np.zeros(6), f)
     np.testing.assert_allclose(d.xfrc_applied[plant._handle], np.r_[f, np.cross(r, f)], atol=1e-12)
+
+
+def test_state_grip_position_is_that_of_the_current_joint_angles(plant, kin):
+    plant.reset(kin.home_q_rad)
+    q_ref = kin.home_q_rad.copy()
+    qd = np.array([0.5, 0.3, -0.2, 0.0, 0.2, 0.0])
+    for _ in range(30):
+        q_ref = q_ref + qd * plant.cfg.period_s
+        st = plant.advance(q_ref, qd, np.zeros(3))
+    p, _ = kin.frame_pose(st.q_rad, "grip")
+    np.testing.assert_allclose(st.p_world_grip, p, atol=1e-12)
+    np.testing.assert_allclose(st.v_world_grip, kin.jacobian(st.q_rad, "grip")[:3] @ st.qd_rad_s, atol=1e-12)
