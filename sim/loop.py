@@ -49,7 +49,7 @@ class PeriodRecord(NamedTuple):
 
 
 class LoopOutcome(NamedTuple):
-    end: str  # "released" | "timeout" | "fault"
+    end: str  # "released" | "timeout" (time limit reached, operator let go or not) | "fault"
     fault: str  # "" unless end == "fault": "nonfinite_state" | "joint_limit" | "excessive_force"
     t_end_s: float
     periods: int
@@ -96,5 +96,7 @@ def run_loop(
         if np.linalg.norm(w[:3]) > limits.max_sensor_force_N:
             return LoopOutcome("fault", "excessive_force", t + T - t0, k + 1)
         if out.released:
-            return LoopOutcome("released", "", t + T - t0, k + 1)
+            # letting go at the task's time limit is giving up, not finishing
+            end = "timeout" if t - t0 >= time_limit_s - 1e-9 else "released"
+            return LoopOutcome(end, "", t + T - t0, k + 1)
     return LoopOutcome("timeout", "", n_max * T, n_max)

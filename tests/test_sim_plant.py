@@ -218,3 +218,14 @@ def test_state_grip_position_is_that_of_the_current_joint_angles(plant, kin):
     p, _ = kin.frame_pose(st.q_rad, "grip")
     np.testing.assert_allclose(st.p_world_grip, p, atol=1e-12)
     np.testing.assert_allclose(st.v_world_grip, kin.jacobian(st.q_rad, "grip")[:3] @ st.qd_rad_s, atol=1e-12)
+
+
+def test_letting_go_at_the_time_limit_is_a_timeout(plant, kin):
+    q0 = kin.home_q_rad
+    plant.reset(q0)
+    sensor = FtSensor(plant.model, FtSensorConfig(), np.random.default_rng(4))
+    out = run_loop(plant, sensor, Hold(q0), ConstantPush([1.0, 0, 0], release_s=0.2), time_limit_s=0.2)
+    assert out.end == "timeout"
+    plant.reset(q0)
+    out = run_loop(plant, sensor, Hold(q0), ConstantPush([1.0, 0, 0], release_s=0.196), time_limit_s=0.2)
+    assert out.end == "released"

@@ -1,0 +1,364 @@
+"""Run a known-goal campaign: trials in worker processes, each result made durable at once, resumable.
+
+The parent process is the only writer. For every finished trial it appends the trial's series to
+series.csv, then its row to trials.csv (flushed and fsynced): a row in trials.csv means the trial is
+complete. On start, the folder's files are read back, a partial last line or series without a row is
+dropped, and only the missing trials run. When every trial is done both files are rewritten in
+trial-list order, so the result does not depend on the worker count or on interruptions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import multiprocessing
+import os
+import signal
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from tqdm import tqdm
+
+from experiments.config_file import CampaignConfig, differences
+from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
+from experiments.known_goal import MAX_REPS, MAX_VOLUNTEERS, Trial, TrialKey, make_task, population_seed, trial_list
+from experiments.metrics import compute_metrics, normalised_time_profile
+from experiments.results_io import (
+    SERIES_COLUMNS,
+    SERIES_FILE,
+    TRIALS_FILE,
+    AppendOnlyCsv,
+    TrialRow,
+    TrialSeries,
+    flatten_params,
+    read_series,
+    read_trials,
+    write_series,
+    write_trials,
+)
+
+CONFIG_FILE = "config.toml"
+RECORDINGS_DIR = "recordings"
+MAX_WORKERS = 64
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return min(cores, MAX_WORKERS)
+
+
+class TrialJob(NamedTuple):
+    """What a worker needs to run one trial (small: it is pickled to the worker)."""
+
+    trial: Trial
+    config: CampaignConfig
+    record_dir: str = ""  # if set, the trial is also recorded to a rerun file there
+    record_every_k: int = 5  # keep every k-th 4 ms period in the recording
+
+
+class TrialOutput(NamedTuple):
+    """What a worker sends back: the table row and the per-trial series for the figures."""
+
+    row: TrialRow
+    series: TrialSeries
+
+
+TrialFunction = Callable[[TrialJob], TrialOutput]  # must be picklable (a module-level function)
+
+
+class CampaignRun(NamedTuple):
+    out_dir: Path
+    rows: tuple[TrialRow, ...]  # every trial, in trial-list order
+    series: tuple[TrialSeries, ...]  # same order
+    n_resumed: int  # trials found already done in out_dir
+    n_run: int  # trials run by this call
+    wall_s: float  # wall time of this call
+
+
+# --- the per-trial function ----------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=4)
+def _volunteers(n: int, seed: int) -> tuple[Any, ...]:
+    from human_model.population import Population
+
+    return tuple(Population(n, seed).volunteers)
+
+
+def trial_spec(job: TrialJob) -> Any:
+    """The simulation's sim.trial.TrialSpec of a campaign trial."""
+    from sim.trial import TrialSpec
+
+    cfg, trial = job.config, job.trial
+    exp = cfg.experiment
+    volunteer = _volunteers(exp.volunteers, population_seed(exp))[trial.volunteer]
+    return TrialSpec(cfg.controller(trial.technique), volunteer, make_task(exp), trial.seed, cfg.sim)
+
+
+def recording_name(trial: Trial) -> str:
+    """File name of a trial's rerun recording, e.g. v003_IAF-L_r1.rrd."""
+    return f"v{trial.volunteer:03d}_{trial.technique}_r{trial.rep}.rrd"
+
+
+def simulate_trial(job: TrialJob) -> TrialOutput:
+    """Run one trial in the closed-loop simulation and reduce its log to a row and series."""
+    from sim.trial import run_trial
+
+    cfg, trial = job.config, job.trial
+    spec = trial_spec(job)
+    if job.record_dir:
+        from sim.recorder import record_trial
+
+        res = record_trial(spec, Path(job.record_dir) / recording_name(trial), job.record_every_k, name=recording_name(trial))
+    else:
+        res = run_trial(spec)
+    log, outcome = res.log, res.outcome
+    end = outcome.end
+    m = compute_metrics(log.t_s, log.p_grip, log.f_hand, outcome.t_end_s, end, cfg.experiment.p_goal_xy_m, cfg.metrics)
+    row = TrialRow(
+        trial.volunteer,
+        trial.technique,
+        trial.rep,
+        trial.order,
+        trial.seed,
+        *m,
+        end,
+        outcome.fault,
+        flatten_params(spec.volunteer.to_dict()),
+    )
+    series = TrialSeries(
+        trial.key,
+        normalised_time_profile(log.t_s, log.d_xy, log.f_hand, cfg.metrics),
+        normalised_time_profile(log.t_s, log.p_grip[:, :2], log.f_hand, cfg.metrics),
+    )
+    return TrialOutput(row, series)
+
+
+# --- the results folder --------------------------------------------------------------------------
+
+
+def prepare_dir(cfg: CampaignConfig, out_dir: Path) -> None:
+    """Create out_dir with config.toml, or check that the one there matches `cfg` (for a resume)."""
+    path = out_dir / CONFIG_FILE
+    if path.exists():
+        try:
+            existing = CampaignConfig.load(path)
+        except ExperimentConfigError as exc:
+            raise ResumeError(f"cannot resume into {out_dir}: its {CONFIG_FILE} is not usable ({exc})") from None
+        diffs = differences(cfg, existing)
+        if diffs:
+            shown = "; ".join(diffs[:4]) + ("; ..." if len(diffs) > 4 else "")
+            raise ResumeError(
+                f"{out_dir} holds a campaign with a different configuration (requested vs existing: {shown}); "
+                f"choose another --out, or resume it with --config {path}"
+            )
+        return
+    if (out_dir / TRIALS_FILE).exists():
+        raise ResumeError(f"{out_dir} has a {TRIALS_FILE} but no {CONFIG_FILE}: choose another --out")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(CONFIG_FILE + ".tmp")
+    tmp.write_text(cfg.dumps(), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def recover(out_dir: Path, trials: Sequence[Trial]) -> dict[TrialKey, TrialOutput]:
+    """The complete trials already in out_dir; rewrites its files to hold exactly those."""
+    table = read_trials(out_dir / TRIALS_FILE)
+    series = read_series(out_dir / SERIES_FILE)
+    planned = {t.key: t for t in trials}
+    done: dict[TrialKey, TrialOutput] = {}
+    for row in table.rows:
+        if row.key not in planned or row.seed != planned[row.key].seed:
+            raise ResultsFormatError(f"{out_dir / TRIALS_FILE}: trial {tuple(row.key)} is not part of this campaign")
+        if row.key in series:
+            done[row.key] = TrialOutput(row, series[row.key])
+    if done:  # each rewrite is atomic, and the series file always covers the trials file: safe to kill anywhere
+        outputs = [done[t.key] for t in trials if t.key in done]
+        write_series(out_dir / SERIES_FILE, [o.series for o in outputs])
+        write_trials(out_dir / TRIALS_FILE, [o.row for o in outputs])
+    else:
+        for name in (TRIALS_FILE, SERIES_FILE):
+            (out_dir / name).unlink(missing_ok=True)
+    return done
+
+
+class _Writer:
+    """Appends finished trials: series first, then the row that marks the trial complete."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self._out_dir = out_dir
+        self._series = AppendOnlyCsv(out_dir / SERIES_FILE, SERIES_COLUMNS)
+        self._trials: AppendOnlyCsv | None = None
+
+    def add(self, out: TrialOutput) -> None:
+        for cells in out.series.rows():
+            self._series.append(cells)
+        if self._trials is None:
+            path = self._out_dir / TRIALS_FILE
+            existing = read_trials(path).header if path.exists() else out.row.columns()
+            if tuple(existing) != out.row.columns():
+                raise ResultsFormatError(f"{path}: its columns differ from this campaign's ({out.row.columns()})")
+            self._trials = AppendOnlyCsv(path, out.row.columns())
+        self._trials.append(out.row.cells())
+
+    def close(self) -> None:
+        self._series.close()
+        if self._trials is not None:
+            self._trials.close()
+
+
+# --- the runner ----------------------------------------------------------------------------------
+
+
+def run_campaign(
+    cfg: CampaignConfig,
+    out_dir: Path,
+    workers: int = 1,
+    trial_fn: TrialFunction = simulate_trial,
+    progress: bool = True,
+    record_every_k: int = 0,
+) -> CampaignRun:
+    """Run (or resume) the campaign `cfg` into out_dir with `workers` processes (1: in this process).
+
+    record_every_k > 0: each trial run now is also recorded to out_dir/recordings/*.rrd (every k-th period)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ExperimentConfigError(f"workers={workers!r} must be an integer in [1, {MAX_WORKERS}]")
+    t0 = time.perf_counter()
+    out_dir = Path(out_dir)
+    prepare_dir(cfg, out_dir)
+    trials = trial_list(cfg.experiment)
+    done = recover(out_dir, trials)
+    pending = [t for t in trials if t.key not in done]
+    record_dir = ""
+    if record_every_k:
+        (out_dir / RECORDINGS_DIR).mkdir(exist_ok=True)
+        record_dir = str(out_dir / RECORDINGS_DIR)
+    jobs = [TrialJob(t, cfg, record_dir, record_every_k or 5) for t in pending]
+    n_resumed = len(done)
+    writer = _Writer(out_dir)
+    bar = tqdm(total=len(trials), initial=n_resumed, desc="trials", unit="trial", disable=not progress, dynamic_ncols=True)
+
+    def finished(out: TrialOutput) -> None:
+        writer.add(out)
+        done[out.row.key] = out
+        bar.update(1)
+
+    try:
+        if workers == 1 or len(pending) <= 1:
+            for job in jobs:
+                finished(trial_fn(job))
+        else:
+            _run_pool(trial_fn, jobs, workers, finished)
+    finally:
+        bar.close()
+        writer.close()
+    outputs = [done[t.key] for t in trials]
+    if pending:  # put the files in trial-list order
+        write_series(out_dir / SERIES_FILE, [o.series for o in outputs])
+        write_trials(out_dir / TRIALS_FILE, [o.row for o in outputs])
+    return CampaignRun(
+        out_dir,
+        tuple(o.row for o in outputs),
+        tuple(o.series for o in outputs),
+        n_resumed,
+        len(pending),
+        time.perf_counter() - t0,
+    )
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops the pool after the running trials."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_pool(
+    trial_fn: TrialFunction, jobs: list[TrialJob], workers: int, finished: Callable[[TrialOutput], None]
+) -> None:
+    """Run jobs on a 'spawn' process pool (each worker builds its own simulation), results in completion order."""
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+    )
+    try:
+        running: set[Future[TrialOutput]] = {pool.submit(trial_fn, job) for job in jobs}
+        while running:
+            complete, running = wait(running, return_when=FIRST_COMPLETED)
+            for fut in complete:
+                finished(fut.result())  # a failed trial raises here; the finished ones are already saved
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+
+# --- the `vaf campaign` command ------------------------------------------------------------------
+
+HELP = "run (or resume) the known-goal campaign VAF vs IAF-L/M/H and write its results folder"
+QUICK = {"volunteers": 5, "reps": 2}  # a representative run of well under a minute on 2 cores
+DEFAULT_OUT = Path("results/campaign")
+DEFAULT_QUICK_OUT = Path("results/quick")
+
+
+def int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """argparse type: an integer in [lo, hi]; the error names the bad value and the range."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} is out of range; valid: {lo} to {hi}")
+        return value
+
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, metavar="DIR", help=f"results folder (default {DEFAULT_OUT}, with --quick {DEFAULT_QUICK_OUT}); "
+                        "an existing one with the same configuration is resumed")
+    parser.add_argument("--volunteers", type=int_in(1, MAX_VOLUNTEERS), metavar="N", help="synthetic volunteers (default 10)")
+    parser.add_argument("--reps", type=int_in(1, MAX_REPS), metavar="R", help="repetitions per technique (default 5)")
+    parser.add_argument("--seed", type=int_in(0, 2**63 - 1), metavar="S", help="campaign seed (default 1)")
+    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W", help=f"worker processes (default {default_workers()}: one per core)")
+    parser.add_argument("--quick", action="store_true", help="a representative short run: 5 volunteers x 4 techniques x 2 reps")
+    parser.add_argument("--config", type=Path, metavar="FILE", help="campaign TOML (e.g. a results folder's config.toml); flags override it")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--record", nargs="?", const=5, default=0, type=int_in(1, 1000), metavar="K",
+                        help="also save one rerun recording per trial in DIR/recordings (every K-th 4 ms period, default 5)")
+
+
+def config_from_args(args: argparse.Namespace) -> CampaignConfig:
+    """Defaults, then --config, then --quick, then explicit flags."""
+    cfg = CampaignConfig.load(args.config) if args.config is not None else CampaignConfig()
+    changes = dict(QUICK) if args.quick else {}
+    changes |= {k: getattr(args, k) for k in ("volunteers", "reps", "seed") if getattr(args, k) is not None}
+    return cfg.with_experiment(**changes) if changes else cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    from experiments.summary import write_report
+
+    cfg = config_from_args(args)
+    out_dir = args.out or (DEFAULT_QUICK_OUT if args.quick else DEFAULT_OUT)
+    workers = args.workers or default_workers()
+    exp = cfg.experiment
+    print(
+        f"known-goal campaign: {exp.volunteers} volunteers x {len(exp.techniques)} techniques x {exp.reps} reps = "
+        f"{exp.n_trials} trials, seed {exp.seed}, {workers} worker(s) -> {out_dir}",
+        flush=True,
+    )
+    result = run_campaign(cfg, out_dir, workers, progress=not args.quiet, record_every_k=args.record)
+    report = write_report(cfg, result.rows, result.series, out_dir)
+    recordings = sorted((Path(out_dir) / RECORDINGS_DIR).glob("*.rrd"))
+    if recordings:
+        links = "\n".join(f"- [{p.name}]({RECORDINGS_DIR}/{p.name})" for p in recordings)
+        with open(report.summary, "a", encoding="utf-8") as fh:
+            fh.write(f"\n## Recordings\n\nOpen one with `vaf view FILE.rrd`.\n\n{links}\n")
+    print(
+        f"{result.n_run} trial(s) run, {result.n_resumed} already done, {result.wall_s:.1f} s; summary: {report.summary}",
+        flush=True,
+    )
+    return 0

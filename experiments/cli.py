@@ -1,0 +1,86 @@
+"""`vaf`: the testbed's command line.
+
+A command is one line in COMMANDS: (name, module), where the module defines HELP (one line),
+add_arguments(parser) and run(args) -> exit code. A benchmark is one line in BENCHMARKS:
+(name, module), where the module defines main(argv) -> exit code; `vaf bench NAME ARGS...` calls it.
+Bad arguments and bad configuration print one line naming the bad value and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from experiments.errors import ExperimentError
+
+COMMANDS = (
+    ("campaign", "experiments.campaign"),
+    ("record", "experiments.cmd_record"),
+    ("view", "experiments.cmd_view"),
+    ("interactive", "experiments.cmd_interactive"),
+    ("gym-baselines", "experiments.cmd_gym_baselines"),
+)
+BENCHMARKS = (
+    ("sim", "experiments.bench_sim"),
+    ("controller", "experiments.bench_controller"),
+    ("qp", "experiments.bench_qp"),
+)
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage dump) and exit with code 2; no abbreviated flags."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)  # a misspelt flag is an error, not a guess
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    module = dict(BENCHMARKS)[args.benchmark]
+    try:
+        main = importlib.import_module(module).main
+    except ModuleNotFoundError as exc:
+        if exc.name != module:
+            raise
+        raise ExperimentError(f"benchmark {args.benchmark!r} is not available: module {module} does not exist yet") from None
+    return int(main(list(args.args)) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="vaf", description="Testbed for hand-guided robots: goal-driven variable admittance on an ABB IRB140.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    for name, module_name in COMMANDS:
+        module = importlib.import_module(module_name)
+        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(run=module.run)
+    bench = sub.add_parser("bench", help="speed benchmarks: " + ", ".join(n for n, _ in BENCHMARKS),
+                           description="Run a benchmark; arguments after its name are passed to it.")
+    bench.add_argument("benchmark", choices=[n for n, _ in BENCHMARKS])
+    bench.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark (see vaf bench NAME --help)")
+    bench.set_defaults(run=_run_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args))
+    except ExperimentError as exc:
+        print(f"vaf {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"vaf {args.command}: interrupted; finished trials are saved, rerun the same command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

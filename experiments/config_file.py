@@ -1,0 +1,159 @@
+"""The campaign configuration and its TOML file (DIR/config.toml, reloadable with `vaf campaign --config`).
+
+Sections: [experiment] (KnownGoalConfig), [metrics] (MetricsConfig), [controllers.<technique>]
+(controller.config.ControllerConfig; a preset technique's table overrides only the keys it names) and
+[sim] (sim.trial.SimConfig). Missing sections and keys take their defaults; unknown keys are errors.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from controller.config import PRESETS, ControllerConfig, from_dict, to_dict
+from controller.errors import ConfigError
+from experiments.errors import ExperimentConfigError
+from experiments.known_goal import KnownGoalConfig
+from experiments.metrics import MetricsConfig
+from sim.trial import SimConfig
+
+SECTIONS = ("experiment", "metrics", "controllers", "sim")
+_HEADER = "# Configuration of a `vaf campaign` run; rerun it with `vaf campaign --config config.toml`.\n\n"
+
+
+def preset_controllers(techniques: tuple[str, ...]) -> tuple[tuple[str, ControllerConfig], ...]:
+    unknown = [t for t in techniques if t not in PRESETS]
+    if unknown:
+        raise ExperimentConfigError(
+            f"technique(s) {', '.join(map(repr, unknown))} have no preset; add a [controllers.<name>] table "
+            f"or use one of {', '.join(PRESETS)}"
+        )
+    return tuple((t, ControllerConfig.preset(t)) for t in techniques)
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """Everything that determines a campaign's results (the worker count does not)."""
+
+    experiment: KnownGoalConfig = field(default_factory=KnownGoalConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    controllers: tuple[tuple[str, ControllerConfig], ...] = field(default_factory=lambda: preset_controllers(KnownGoalConfig().techniques))
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self) -> None:
+        names = tuple(name for name, _ in self.controllers)
+        if names != self.experiment.techniques:
+            raise ExperimentConfigError(
+                f"controllers are given for {list(names)} but experiment.techniques={list(self.experiment.techniques)}"
+            )
+
+    def controller(self, technique: str) -> ControllerConfig:
+        return dict(self.controllers)[technique]
+
+    def with_experiment(self, **changes: Any) -> CampaignConfig:
+        """A copy with some experiment settings changed (the controllers follow a change of techniques)."""
+        experiment = replace(self.experiment, **changes)
+        known = dict(self.controllers)
+        controllers = tuple((t, known[t]) if t in known else preset_controllers((t,))[0] for t in experiment.techniques)
+        return replace(self, experiment=experiment, controllers=controllers)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "experiment": to_dict(self.experiment),
+            "metrics": to_dict(self.metrics),
+            "controllers": {name: c.to_dict() for name, c in self.controllers},
+            "sim": to_dict(self.sim),
+        }
+
+    def dumps(self) -> str:
+        return _HEADER + tomli_w.dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> CampaignConfig:
+        unknown = [k for k in data if k not in SECTIONS]
+        if unknown:
+            raise ExperimentConfigError(f"unknown section(s) {', '.join(map(repr, unknown))}; valid: {', '.join(SECTIONS)}")
+        try:
+            experiment = from_dict(KnownGoalConfig, data.get("experiment", {}), "experiment")
+            metrics = from_dict(MetricsConfig, data.get("metrics", {}), "metrics")
+            sim = from_dict(SimConfig, data.get("sim", {}), "sim")
+            controllers = _controllers(data.get("controllers", {}), experiment.techniques)
+        except ConfigError as exc:
+            raise ExperimentConfigError(str(exc)) from None
+        return cls(experiment, metrics, controllers, sim)
+
+    @classmethod
+    def loads(cls, text: str, source: str = "<string>") -> CampaignConfig:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ExperimentConfigError(f"{source}: invalid TOML: {exc}") from None
+        try:
+            return cls.from_dict(data)
+        except ExperimentConfigError as exc:
+            raise ExperimentConfigError(f"{source}: {exc}") from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> CampaignConfig:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ExperimentConfigError(f"config file {str(path)!r} does not exist") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ExperimentConfigError(f"config file {str(path)!r} cannot be read: {exc}") from None
+        return cls.loads(text, str(path))
+
+
+def _controllers(tables: Any, techniques: tuple[str, ...]) -> tuple[tuple[str, ControllerConfig], ...]:
+    if not isinstance(tables, Mapping):
+        raise ExperimentConfigError(f"controllers={tables!r} must be a table of [controllers.<technique>] tables")
+    extra = [t for t in tables if t not in techniques]
+    if extra:
+        raise ExperimentConfigError(
+            f"[controllers.{extra[0]}] is not one of experiment.techniques ({', '.join(techniques)})"
+        )
+    out = []
+    for t in techniques:
+        table = tables.get(t)
+        if table is None:
+            out.extend(preset_controllers((t,)))
+            continue
+        base = ControllerConfig.preset(t).to_dict() if t in PRESETS else {}
+        out.append((t, from_dict(ControllerConfig, _merged(base, table, f"controllers.{t}"), f"controllers.{t}")))
+    return tuple(out)
+
+
+def _merged(base: dict[str, Any], override: Any, where: str) -> dict[str, Any]:
+    """`base` with the keys of `override` replaced, recursively into tables."""
+    if not isinstance(override, Mapping):
+        raise ExperimentConfigError(f"{where}={override!r} must be a table")
+    out = copy.deepcopy(base)
+    for k, v in override.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merged(out[k], v, f"{where}.{k}")
+        else:
+            out[k] = v
+    return out
+
+
+def differences(a: CampaignConfig, b: CampaignConfig) -> list[str]:
+    """Dotted keys whose values differ between two configurations, with both values."""
+    fa, fb = _flat(a.to_dict()), _flat(b.to_dict())
+    return [f"{k}: {fa.get(k, '<absent>')!r} vs {fb.get(k, '<absent>')!r}" for k in sorted(fa.keys() | fb.keys()) if fa.get(k) != fb.get(k)]
+
+
+def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, Mapping):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out

@@ -1,0 +1,273 @@
+"""The campaign's files: trials.csv and series.csv (append-only, crash-safe), damping_profile.csv.
+
+A row is written with one `write`, then flushed and fsynced, so after a crash a file holds whole rows
+plus at most one partial last line, which the readers drop. Floats are written with `repr`, which reads
+back to the same float: a resumed campaign's table equals an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from experiments.errors import ResultsFormatError
+from experiments.known_goal import TrialKey
+from experiments.metrics import PROFILE_POINTS
+
+TRIALS_FILE = "trials.csv"
+SERIES_FILE = "series.csv"
+DAMPING_PROFILE_FILE = "damping_profile.csv"
+VOLUNTEER_PREFIX = "vol."  # volunteer parameter columns: vol.<name> (nested names joined by '.')
+
+TRIAL_COLUMNS = (
+    "volunteer",
+    "technique",
+    "rep",
+    "order",
+    "seed",
+    "completion_time_s",
+    "position_error_m",
+    "path_length_m",
+    "energy_abs_J",
+    "energy_net_J",
+    "reached",
+    "end",
+    "fault",
+)
+SERIES_NAMES = ("d_xy_Ns_per_m", "x_m", "y_m")  # per trial: damping and horizontal path on t/T
+SERIES_COLUMNS = ("volunteer", "technique", "rep", "series", *(f"p{i:03d}" for i in range(PROFILE_POINTS)))
+
+
+class TrialRow(NamedTuple):
+    """One line of trials.csv."""
+
+    volunteer: int
+    technique: str
+    rep: int
+    order: int
+    seed: int
+    completion_time_s: float
+    position_error_m: float
+    path_length_m: float
+    energy_abs_J: float
+    energy_net_J: float
+    reached: bool
+    end: str  # "released" | "timeout" | "fault"
+    fault: str  # "" unless end == "fault"
+    volunteer_params: tuple[tuple[str, str], ...]  # (column name, value as written)
+
+    @property
+    def key(self) -> TrialKey:
+        return TrialKey(self.volunteer, self.technique, self.rep)
+
+    def columns(self) -> tuple[str, ...]:
+        return TRIAL_COLUMNS + tuple(name for name, _ in self.volunteer_params)
+
+    def cells(self) -> list[str]:
+        return [format_value(getattr(self, c)) for c in TRIAL_COLUMNS] + [v for _, v in self.volunteer_params]
+
+    @classmethod
+    def from_cells(cls, header: Sequence[str], cells: Sequence[str]) -> TrialRow:
+        rec = dict(zip(header, cells))
+        try:
+            return cls(
+                volunteer=int(rec["volunteer"]),
+                technique=rec["technique"],
+                rep=int(rec["rep"]),
+                order=int(rec["order"]),
+                seed=int(rec["seed"]),
+                completion_time_s=float(rec["completion_time_s"]),
+                position_error_m=float(rec["position_error_m"]),
+                path_length_m=float(rec["path_length_m"]),
+                energy_abs_J=float(rec["energy_abs_J"]),
+                energy_net_J=float(rec["energy_net_J"]),
+                reached=_parse_bool(rec["reached"]),
+                end=rec["end"],
+                fault=rec["fault"],
+                volunteer_params=tuple((c, rec[c]) for c in header[len(TRIAL_COLUMNS) :]),
+            )
+        except (KeyError, ValueError) as exc:
+            raise ResultsFormatError(f"bad trials.csv row {list(cells)!r}: {exc}") from None
+
+
+class TrialSeries(NamedTuple):
+    """What the figures need of one trial's log, on PROFILE_POINTS points of normalised time t/T."""
+
+    key: TrialKey
+    d_xy_Ns_per_m: np.ndarray  # (PROFILE_POINTS,)
+    path_xy_m: np.ndarray  # (PROFILE_POINTS, 2)
+
+    def rows(self) -> list[list[str]]:
+        head = [str(self.key.volunteer), self.key.technique, str(self.key.rep)]
+        data = (self.d_xy_Ns_per_m, self.path_xy_m[:, 0], self.path_xy_m[:, 1])
+        return [head + [name] + [format_value(float(x)) for x in values] for name, values in zip(SERIES_NAMES, data)]
+
+
+class DampingProfile(NamedTuple):
+    """Damping statistics of one technique across its released trials, against t/T."""
+
+    technique: str
+    t_norm: np.ndarray  # (PROFILE_POINTS,)
+    d_mean: np.ndarray
+    d_p25: np.ndarray
+    d_p75: np.ndarray
+    n_trials: int
+
+
+def format_value(value: Any) -> str:
+    """A cell's text: true/false, floats by repr (exact round trip), numpy scalars as Python ones."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _parse_bool(text: str) -> bool:
+    if text not in ("true", "false"):
+        raise ValueError(f"{text!r} is not true/false")
+    return text == "true"
+
+
+def flatten_params(params: Mapping[str, Any], prefix: str = VOLUNTEER_PREFIX) -> tuple[tuple[str, str], ...]:
+    """Nested parameters as (column, text) pairs: {'arm': {'k': 1.0}} -> (('vol.arm.k', '1.0'),)."""
+    out: list[tuple[str, str]] = []
+    for name, value in params.items():
+        if isinstance(value, Mapping):
+            out.extend(flatten_params(value, f"{prefix}{name}."))
+        elif isinstance(value, list | tuple | np.ndarray):
+            out.append((f"{prefix}{name}", " ".join(format_value(x) for x in value)))
+        else:
+            out.append((f"{prefix}{name}", format_value(value)))
+    return tuple(out)
+
+
+# --- append-only files ---------------------------------------------------------------------------
+
+
+def _csv_line(cells: Iterable[str]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(cells)
+    return buf.getvalue()
+
+
+def _read_whole_rows(path: Path) -> list[list[str]]:
+    """All complete rows of a CSV file written by `AppendOnlyCsv` (a partial last line is dropped)."""
+    text = path.read_text(encoding="utf-8")
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    return list(csv.reader(io.StringIO(text)))
+
+
+class AppendOnlyCsv:
+    """A CSV file that only grows by whole, durable rows. One writer (the campaign's parent process)."""
+
+    def __init__(self, path: Path, header: Sequence[str]) -> None:
+        self.path = path
+        self.header = tuple(header)
+        new = not path.exists() or path.stat().st_size == 0
+        self._file = open(path, "a", encoding="utf-8", newline="")
+        if new:
+            self.append(self.header)
+
+    def append(self, cells: Sequence[str]) -> None:
+        if len(cells) != len(self.header):
+            raise ResultsFormatError(f"{self.path.name}: a row of {len(cells)} cells under {len(self.header)} columns")
+        self._file.write(_csv_line(cells))
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _write_atomic(path: Path, rows: Iterable[Sequence[str]]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.writelines(_csv_line(r) for r in rows)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+# --- trials.csv ----------------------------------------------------------------------------------
+
+
+class TrialsTable(NamedTuple):
+    header: tuple[str, ...]
+    rows: tuple[TrialRow, ...]
+
+
+def read_trials(path: Path) -> TrialsTable:
+    """trials.csv (missing file: empty). Raises ResultsFormatError on duplicates or malformed rows."""
+    if not path.exists():
+        return TrialsTable(TRIAL_COLUMNS, ())
+    records = _read_whole_rows(path)
+    if not records:
+        return TrialsTable(TRIAL_COLUMNS, ())
+    header = tuple(records[0])
+    if header[: len(TRIAL_COLUMNS)] != TRIAL_COLUMNS:
+        raise ResultsFormatError(f"{path}: header does not start with {', '.join(TRIAL_COLUMNS)}")
+    rows = []
+    for cells in records[1:]:
+        if len(cells) != len(header):
+            raise ResultsFormatError(f"{path}: row {cells!r} has {len(cells)} cells, the header {len(header)}")
+        rows.append(TrialRow.from_cells(header, cells))
+    keys = [r.key for r in rows]
+    if len(set(keys)) != len(keys):
+        raise ResultsFormatError(f"{path}: a trial appears twice")
+    return TrialsTable(header, tuple(rows))
+
+
+def write_trials(path: Path, rows: Sequence[TrialRow]) -> None:
+    """Replace trials.csv with these rows (atomically)."""
+    if not rows:
+        raise ValueError("no rows to write")
+    _write_atomic(path, [rows[0].columns(), *(r.cells() for r in rows)])
+
+
+# --- series.csv ----------------------------------------------------------------------------------
+
+
+def read_series(path: Path) -> dict[TrialKey, TrialSeries]:
+    """series.csv as complete trials (a trial whose three rows are not all there is left out)."""
+    if not path.exists():
+        return {}
+    records = _read_whole_rows(path)
+    if records and tuple(records[0]) != SERIES_COLUMNS:
+        raise ResultsFormatError(f"{path}: unexpected header")
+    parts: dict[TrialKey, dict[str, np.ndarray]] = {}
+    for cells in records[1:]:
+        if len(cells) != len(SERIES_COLUMNS) or cells[3] not in SERIES_NAMES:
+            raise ResultsFormatError(f"{path}: malformed row starting {cells[:4]!r}")
+        key = TrialKey(int(cells[0]), cells[1], int(cells[2]))
+        parts.setdefault(key, {})[cells[3]] = np.array([float(x) for x in cells[4:]])
+    return {
+        key: TrialSeries(key, p["d_xy_Ns_per_m"], np.column_stack([p["x_m"], p["y_m"]]))
+        for key, p in parts.items()
+        if len(p) == len(SERIES_NAMES)
+    }
+
+
+def write_series(path: Path, series: Iterable[TrialSeries]) -> None:
+    _write_atomic(path, [SERIES_COLUMNS, *(row for s in series for row in s.rows())])
+
+
+# --- damping_profile.csv -------------------------------------------------------------------------
+
+
+def write_damping_profiles(path: Path, profiles: Sequence[DampingProfile]) -> None:
+    rows: list[Sequence[str]] = [("technique", "t_norm", "d_mean", "d_p25", "d_p75", "n_trials")]
+    for p in profiles:
+        for i in range(len(p.t_norm)):
+            vals = (p.t_norm[i], p.d_mean[i], p.d_p25[i], p.d_p75[i])
+            rows.append([p.technique, *(f"{v:.6g}" for v in vals), str(p.n_trials)])
+    _write_atomic(path, rows)

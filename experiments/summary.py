@@ -1,0 +1,498 @@
+"""Statistics per technique, the damping profile, and summary.md: the campaign side by side with the thesis.
+
+Statistics use the released trials only (the operator let go before the time limit); timeouts and faults
+are counted. The thesis's claims (EXPERIMENTS.md sec. 2) are checked one by one and the text that
+explains the differences is generated from the measured numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from experiments.config_file import CampaignConfig
+from experiments.metrics import PROFILE_POINTS, definitions
+from experiments.results_io import DAMPING_PROFILE_FILE, DampingProfile, TrialRow, TrialSeries, write_damping_profiles
+
+METRICS = (  # (field, label, unit, scale from SI to the unit shown)
+    ("completion_time_s", "completion time", "s", 1.0),
+    ("position_error_m", "position error", "mm", 1000.0),
+    ("path_length_m", "path length (horizontal)", "m", 1.0),
+    ("energy_abs_J", "absolute work ∫ abs(f·v) dt", "J", 1.0),
+    ("energy_net_J", "net work ∫ f·v dt", "J", 1.0),
+)
+PREFERRED_FORCE_COLUMN = "vol.preferred_force_N"  # the operator model's sustained force (trials.csv column)
+AT_MIN_TOL = 0.05  # damping counts as "at d_min" within this fraction of (d_max - d_min) above d_min
+END_WINDOW = 0.15  # "braking at the goal": the last 15 % of t/T
+
+
+class Stats(NamedTuple):
+    n: int
+    median: float
+    p25: float
+    p75: float
+    mean: float
+
+    @property
+    def iqr(self) -> float:
+        return self.p75 - self.p25
+
+
+def stats(values: Sequence[float]) -> Stats:
+    a = np.asarray(values, float)
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return Stats(0, math.nan, math.nan, math.nan, math.nan)
+    p25, med, p75 = np.percentile(a, [25, 50, 75])
+    return Stats(int(a.size), float(med), float(p25), float(p75), float(a.mean()))
+
+
+class TechniqueSummary(NamedTuple):
+    technique: str
+    n_trials: int
+    n_released: int
+    n_reached: int
+    n_timeout: int
+    n_fault: int
+    metrics: tuple[tuple[str, Stats], ...]  # (field, stats over released trials), in METRICS order
+
+    def stat(self, field: str) -> Stats:
+        return dict(self.metrics)[field]
+
+
+def summarise(rows: Sequence[TrialRow], techniques: Sequence[str]) -> tuple[TechniqueSummary, ...]:
+    out = []
+    for t in techniques:
+        mine = [r for r in rows if r.technique == t]
+        released = [r for r in mine if r.end == "released"]
+        out.append(
+            TechniqueSummary(
+                t,
+                len(mine),
+                len(released),
+                sum(r.reached for r in mine),
+                sum(r.end == "timeout" for r in mine),
+                sum(r.end == "fault" for r in mine),
+                tuple((f, stats([getattr(r, f) for r in released])) for f, *_ in METRICS),
+            )
+        )
+    return tuple(out)
+
+
+def damping_profiles(
+    rows: Sequence[TrialRow], series: Sequence[TrialSeries], techniques: Sequence[str]
+) -> tuple[DampingProfile, ...]:
+    """Mean and 25th/75th percentiles of d_xy against t/T over each technique's released trials."""
+    released = {r.key for r in rows if r.end == "released"}
+    t_norm = np.linspace(0.0, 1.0, PROFILE_POINTS)
+    out = []
+    for t in techniques:
+        d = np.array([s.d_xy_Ns_per_m for s in series if s.key.technique == t and s.key in released])
+        if d.size == 0:
+            nan = np.full(PROFILE_POINTS, np.nan)
+            out.append(DampingProfile(t, t_norm, nan, nan, nan, 0))
+            continue
+        p25, p75 = np.percentile(d, [25, 75], axis=0)
+        out.append(DampingProfile(t, t_norm, d.mean(axis=0), p25, p75, len(d)))
+    return tuple(out)
+
+
+class DampingShape(NamedTuple):
+    """The features of the VAF's mean damping profile that the thesis describes (fig. 4.10)."""
+
+    t_settle: float  # t/T where the longest stretch with the mean damping at d_min starts (nan: never at d_min)
+    settled_share: float  # length of that stretch, as a share of t/T
+    share_at_min: float  # share of t/T with the mean damping at d_min, in all stretches
+    end_peak_fraction: float  # max mean damping in the last END_WINDOW of t/T, as a fraction of the way d_min -> d_max
+    mean_Ns_per_m: float  # time-average of the mean damping
+
+
+def damping_shape(profile: DampingProfile, d_min: float, d_max: float) -> DampingShape:
+    """Mean damping 'at d_min' means within AT_MIN_TOL of (d_max - d_min) above d_min."""
+    at_min = profile.d_mean <= d_min + AT_MIN_TOL * (d_max - d_min)
+    start, length = _longest_run(at_min)
+    share = 1.0 / len(profile.t_norm)  # each sample stands for this share of t/T
+    end = profile.t_norm >= 1.0 - END_WINDOW
+    peak = float(np.max(profile.d_mean[end]))
+    return DampingShape(
+        float(profile.t_norm[start]) if length else math.nan,
+        length * share,
+        float(np.count_nonzero(at_min)) * share,
+        (peak - d_min) / (d_max - d_min),
+        float(np.trapezoid(profile.d_mean, profile.t_norm)),
+    )
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    """(start, length) of the longest stretch of True (the first one on ties); (0, 0) if none."""
+    best = (0, 0)
+    start = None
+    for i, flag in enumerate([*mask.tolist(), False]):
+        if flag and start is None:
+            start = i
+        elif not flag and start is not None:
+            if i - start > best[1]:
+                best = (start, i - start)
+            start = None
+    return best
+
+
+class Claim(NamedTuple):
+    topic: str
+    thesis: str
+    measured: str
+    agrees: bool  # within the tolerances stated in summary.md
+
+
+def _pct(ratio: float) -> str:
+    """A ratio as a signed percentage change: 1.05 -> '+5 %'."""
+    return f"{(ratio - 1.0) * 100:+.0f} %"
+
+
+def thesis_claims(by: dict[str, TechniqueSummary], shape: DampingShape | None) -> list[Claim]:
+    """The thesis's results (EXPERIMENTS.md sec. 2) against this campaign, where the techniques exist."""
+    claims: list[Claim] = []
+    if "VAF" not in by:
+        return claims
+
+    def med(t: str, f: str) -> float:
+        return by[t].stat(f).median
+
+    vaf = by["VAF"]
+    for other, thesis_ratio in (("IAF-L", 1.05), ("IAF-M", 0.70), ("IAF-H", 0.30)):
+        if other in by:
+            r = med("VAF", "completion_time_s") / med(other, "completion_time_s")
+            claims.append(
+                Claim(
+                    f"time VAF vs {other}",
+                    f"VAF/{other} ≈ {thesis_ratio:.2f} ({_pct(thesis_ratio)})",
+                    f"{r:.2f} ({_pct(r)})",
+                    bool(abs(r - thesis_ratio) <= 0.10),
+                )
+            )
+    if "IAF-L" in by:
+        a, b = vaf.stat("completion_time_s").iqr, by["IAF-L"].stat("completion_time_s").iqr
+        claims.append(Claim("time spread", "VAF's spread smaller than IAF-L's", f"IQR {a:.2f} s vs {b:.2f} s", bool(a < b)))
+    iaf = [t for t in ("IAF-L", "IAF-M", "IAF-H") if t in by]
+    for f, name in (("energy_abs_J", "absolute work"), ("energy_net_J", "net work")):
+        if iaf:
+            e = {t: med(t, f) for t in ("VAF", *iaf)}
+            ranked = sorted(e, key=e.__getitem__)
+            expected = [t for t in ("IAF-L", "VAF", "IAF-M", "IAF-H") if t in e]
+            claims.append(
+                Claim(
+                    f"energy ({name})",
+                    "IAF-L lowest, VAF slightly above, much below IAF-M and IAF-H",
+                    "order " + " < ".join(f"{t} {e[t]:.1f} J" for t in ranked),
+                    ranked == expected,
+                )
+            )
+    means_mm = {t: by[t].stat("position_error_m").mean * 1000 for t in by}
+    claims.append(
+        Claim(
+            "error level",
+            "mean < 10 mm for every technique",
+            ", ".join(f"{t} {v:.1f} mm" for t, v in means_mm.items()),
+            bool(all(v < 10.0 for v in means_mm.values())),
+        )
+    )
+    if "IAF-L" in by:
+        claims.append(
+            Claim("error VAF vs IAF-L", "VAF more precise than IAF-L", f"{means_mm['VAF']:.1f} vs {means_mm['IAF-L']:.1f} mm (mean)",
+                  bool(means_mm["VAF"] < means_mm["IAF-L"]))
+        )
+    if "IAF-M" in by:
+        r = means_mm["VAF"] / means_mm["IAF-M"]
+        claims.append(Claim("error VAF vs IAF-M", "about equal", f"VAF/IAF-M = {r:.2f}", bool(0.8 <= r <= 1.25)))
+    lengths = {t: med(t, "path_length_m") for t in by}
+    claims.append(
+        Claim("path VAF", "VAF shortest", ", ".join(f"{t} {v:.3f} m" for t, v in lengths.items()),
+              bool(min(lengths, key=lengths.__getitem__) == "VAF"))
+    )
+    if len(iaf) >= 2:
+        increasing = all(lengths[a] < lengths[b] for a, b in zip(iaf, iaf[1:]))
+        claims.append(
+            Claim("path IAF", "the higher the inertia the longer", ", ".join(f"{t} {lengths[t]:.3f} m" for t in iaf), increasing)
+        )
+    if shape is not None:
+        claims += [
+            Claim("damping settles at d_min", "after ≈ 30 % of t/T", f"at {shape.t_settle * 100:.0f} % of t/T",
+                  bool(abs(shape.t_settle - 0.30) <= 0.10)),
+            Claim("damping stays at d_min", "for ≈ 55 % of t/T", f"for {shape.settled_share * 100:.0f} % of t/T "
+                  f"({shape.share_at_min * 100:.0f} % in all)", bool(abs(shape.settled_share - 0.55) <= 0.10)),
+            Claim("damping while braking", "mean nearly reaches d_max at the goal",
+                  f"peak {shape.end_peak_fraction * 100:.0f} % of the way d_min -> d_max", bool(shape.end_peak_fraction >= 0.8)),
+        ]
+    return claims
+
+
+# --- summary.md ----------------------------------------------------------------------------------
+
+
+def _cell(s: Stats, scale: float) -> str:
+    if s.n == 0:
+        return "–"
+    return f"{s.median * scale:.3g} [{s.p25 * scale:.3g}–{s.p75 * scale:.3g}]"
+
+
+def mean_force_along_path_N(rows: Sequence[TrialRow], technique: str) -> float:
+    """Median over released trials of absolute work / path length: the average force along the path."""
+    vals = [r.energy_abs_J / r.path_length_m for r in rows if r.technique == technique and r.end == "released" and r.path_length_m > 0]
+    return stats(vals).median
+
+
+def _constant_damping(cfg: CampaignConfig) -> dict[str, float]:
+    """Horizontal damping of each constant-parameter technique [N·s/m]."""
+    return {t: c.admittance.d_Ns_per_m for t, c in cfg.controllers if c.admittance.law == "constant"}
+
+
+def _between_volunteer_share(rows: Sequence[TrialRow], technique: str, field: str) -> float:
+    """Share of the variance of `field` (released trials) explained by the volunteer; nan without repetitions."""
+    groups: dict[int, list[float]] = {}
+    for r in rows:
+        if r.technique == technique and r.end == "released":
+            groups.setdefault(r.volunteer, []).append(getattr(r, field))
+    values = np.array([v for g in groups.values() for v in g])
+    if len(groups) < 2 or len(values) <= len(groups) or values.var() == 0:
+        return math.nan
+    between = sum(len(g) * (np.mean(g) - values.mean()) ** 2 for g in groups.values()) / len(values)
+    return float(between / values.var())
+
+
+def _why(by: dict[str, TechniqueSummary], rows: Sequence[TrialRow], claims: Sequence[Claim], shape: DampingShape | None,
+         cfg: CampaignConfig) -> list[str]:
+    """Generated explanations of each disagreement, from the measured numbers and the configuration."""
+    d_levels = _constant_damping(cfg)
+    tau_s = {t: cfg.controller(t).admittance.m_kg / d for t, d in d_levels.items()}
+    failed = {c.topic for c in claims if not c.agrees}
+    force = {t: mean_force_along_path_N(rows, t) for t in by}
+    length = {t: by[t].stat("path_length_m").median for t in by}
+    time = {t: by[t].stat("completion_time_s").median for t in by}
+    out: list[str] = []
+    iaf = [t for t in ("IAF-L", "IAF-M", "IAF-H") if t in by and t in d_levels]
+    if any(t.startswith("time VAF") for t in failed) and len(iaf) >= 2:
+        lo, hi = iaf[0], iaf[-1]
+        g = force[hi] / force[lo]
+        implied = {"IAF-L": 1.0, "IAF-M": 1.05 / 0.70, "IAF-H": 1.05 / 0.30}  # time / time(IAF-L) from the thesis's ratios
+        ratios = ", ".join(f"{t}/{lo} {time[t] / time[lo]:.2f} (thesis {implied[t] / implied[lo]:.2f})" for t in iaf[1:])
+        out.append(
+            f"Completion time. Among the constant filters the time ratios are {ratios}. The damping grows "
+            f"{d_levels[hi] / d_levels[lo]:.1f}x from {lo} to {hi} while the synthetic operator's average force along the path "
+            f"(absolute work / path length) goes from {force[lo]:.1f} N to {force[hi]:.1f} N ({g:.2f}x): at cruise speed "
+            f"v ≈ f/d the operator {'slows down rather than pushing harder' if g < 1.5 else 'pushes harder against the higher damping'}, "
+            f"as the model's effort-limited pace prescribes (EXPERIMENTS.md §1.2)."
+        )
+    if "time spread" in failed and "IAF-L" in by:
+        share = {t: _between_volunteer_share(rows, t, "completion_time_s") for t in ("VAF", "IAF-L")}
+        out.append(
+            f"Time spread. IQR VAF {by['VAF'].stat('completion_time_s').iqr:.2f} s vs IAF-L "
+            f"{by['IAF-L'].stat('completion_time_s').iqr:.2f} s. "
+            + (f"The differences between volunteers explain {share['VAF'] * 100:.0f} % (VAF) and {share['IAF-L'] * 100:.0f} % "
+               f"(IAF-L) of the variance of the time: the spread comes mostly from the sampled operators (preferred force "
+               f"and speed), which the filter does not remove." if all(math.isfinite(v) for v in share.values()) else
+               "With one repetition per volunteer the spread cannot be split into between- and within-volunteer parts.")
+        )
+    if "time VAF vs IAF-L" in failed and shape is not None and "IAF-L" in by:
+        r = time["VAF"] / time["IAF-L"]
+        out.append(
+            f"VAF vs IAF-L time: VAF takes {_pct(r)} against IAF-L (thesis +5 %). VAF's mean damping averaged over t/T is "
+            f"{shape.mean_Ns_per_m:.0f} N·s/m (IAF-L: {d_levels.get('IAF-L', math.nan):.0f}) and it is at d_min for "
+            f"{shape.share_at_min * 100:.0f} % of t/T (thesis ≈ 55 %): the {'more' if r > 1.05 else 'less'} time the operator "
+            f"spends pushing off the easy axis, the {'slower' if r > 1.05 else 'faster'} the VAF is relative to IAF-L."
+        )
+    if any(t.startswith("energy") for t in failed) and iaf:
+        parts = ", ".join(f"{t} {force[t]:.1f} N x {length[t]:.2f} m" for t in ("VAF", *iaf) if t in by)
+        out.append(
+            f"Energy. The absolute work is about the average force along the path times the path length: {parts}. "
+            f"The thesis found energy rising steeply with damping; here it changes by "
+            f"{by[iaf[-1]].stat('energy_abs_J').median / by[iaf[0]].stat('energy_abs_J').median:.2f}x from {iaf[0]} to {iaf[-1]}, "
+            f"because the operator model keeps its force near a preferred level and trades speed instead. "
+            f"The thesis does not say how its energy was computed, so part of the difference may be the measure itself."
+        )
+    if "error level" in failed or "error VAF vs IAF-L" in failed or "error VAF vs IAF-M" in failed:
+        means = ", ".join(f"{t} {by[t].stat('position_error_m').mean * 1000:.1f} mm" for t in by)
+        out.append(
+            f"Positioning error (means: {means}). The final error is where the synthetic operator decides it is at rest "
+            f"within its perceived tolerance and lets go: its tolerance and goal-perception error are per-volunteer "
+            f"parameters (vol.* columns of trials.csv), so they, more than the filter, set this number."
+        )
+    if "path VAF" in failed and "IAF-L" in by:
+        out.append(
+            f"Path length. VAF's median path is {length['VAF'] / length['IAF-L'] * 100:.0f} % of IAF-L's. In the model the VAF "
+            f"can shorten the path only through the operator's haptic layer (steering toward the direction that feels "
+            f"easier, EXPERIMENTS.md §1.4); the planned route around the column is the same for every technique."
+        )
+    if "path IAF" in failed:
+        out.append(
+            "Path length with constant filters: the thesis explains its longer paths at higher inertia by the harder "
+            "turning of a heavier filter. But every constant filter here has the same time constant m/d ("
+            + ", ".join(f"{t} {tau_s[t]:.2f} s" for t in iaf)
+            + ", equal bandwidth), so a heavier filter changes direction in the same time, and at its lower speed over a "
+            "shorter distance; an operator who pushes along a planned route then gets about the same path ("
+            + ", ".join(f"{t} {length[t]:.3f} m" for t in iaf)
+            + "). The thesis's effect must come from how people pushed, which the model does not contain."
+        )
+    if shape is not None and failed & {"damping settles at d_min", "damping stays at d_min", "damping while braking"}:
+        out.append(
+            f"Damping profile. The mean VAF damping settles at d_min at {shape.t_settle * 100:.0f} % of t/T (thesis ≈ 30 %) "
+            f"and stays there for {shape.settled_share * 100:.0f} % of t/T (thesis ≈ 55 %; {shape.share_at_min * 100:.0f} % "
+            f"in all stretches), and peaks at {shape.end_peak_fraction * 100:.0f} % of the way to d_max while braking "
+            f"(thesis: nearly d_max). The damping is at d_min only while the operator's horizontal force lies along the "
+            f"easy axis v1 (c = 1); the mean over trials rises wherever some operators push across it, e.g. while going "
+            f"around the column, in the exploratory variations of the push direction, or while correcting near the goal."
+        )
+    out += _timeouts_text(by, rows, d_levels)
+    if not out:
+        out.append("Every checked claim agrees within the stated tolerances.")
+    return out
+
+
+def _timeouts_text(by: dict[str, TechniqueSummary], rows: Sequence[TrialRow], d_levels: dict[str, float]) -> list[str]:
+    """Who timed out, and the cruise speed f/d their preferred force gives with a constant filter."""
+    out = []
+    for t, s in by.items():
+        timed = [r for r in rows if r.technique == t and r.end == "timeout"]
+        if not timed:
+            continue
+        text = f"Timeouts with {t}: {len(timed)} of {s.n_trials} trials (volunteer(s) {', '.join(str(v) for v in sorted({r.volunteer for r in timed}))})."
+        force = [float(dict(r.volunteer_params)[PREFERRED_FORCE_COLUMN]) for r in timed if PREFERRED_FORCE_COLUMN in dict(r.volunteer_params)]
+        if force and t in d_levels and s.n_released:
+            f_N = min(force)
+            v_m_s = f_N / d_levels[t]
+            length = s.stat("path_length_m").median
+            text += (
+                f" A preferred force of {f_N:.1f} N against d = {d_levels[t]:g} N·s/m gives a cruise speed f/d = "
+                f"{v_m_s * 100:.1f} cm/s, so the {length:.2f} m route takes about {length / v_m_s:.0f} s."
+            )
+        out.append(text + " The statistics above leave these trials out, which makes this technique look faster than it is.")
+    return out
+
+
+def _ratio_table(by: dict[str, TechniqueSummary]) -> list[str]:
+    """Ratios of medians VAF / each other technique, one row per metric."""
+    others = [t for t in by if t != "VAF"]
+    if "VAF" not in by or not others or by["VAF"].n_released == 0:
+        return []
+    rows = [
+        f"| {label} | " + " | ".join(f"{by['VAF'].stat(f).median / by[t].stat(f).median:.2f}" for t in others) + " |"
+        for f, label, _, _ in METRICS
+    ]
+    return ["", "| ratio of medians, VAF / | " + " | ".join(others) + " |", "|---|" + "---|" * len(others), *rows, ""]
+
+
+def render_summary(
+    cfg: CampaignConfig,
+    rows: Sequence[TrialRow],
+    profiles: Sequence[DampingProfile],
+) -> str:
+    exp = cfg.experiment
+    techniques = exp.techniques
+    summaries = summarise(rows, techniques)
+    by = {s.technique: s for s in summaries}
+    d_levels = _constant_damping(cfg)
+    shape = None
+    if "VAF" in by and by["VAF"].n_released:
+        vaf = cfg.controller("VAF").vaf
+        shape = damping_shape(next(p for p in profiles if p.technique == "VAF"), vaf.d_min_Ns_per_m, vaf.d_max_Ns_per_m)
+    claims = thesis_claims(by, shape) if all(s.n_released for s in summaries) else []
+
+    lines = [
+        "# Known-goal campaign (thesis sec. 4.3): VAF vs IAF-L / IAF-M / IAF-H with synthetic operators",
+        "",
+        f"{exp.volunteers} synthetic volunteers x {len(techniques)} techniques ({', '.join(techniques)}) x {exp.reps} "
+        f"repetitions = {len(rows)} trials; campaign seed {exp.seed}. Start grip {exp.p_start_world_m} m, goal line through "
+        f"{exp.p_goal_xy_m} m, keep-out cylinder of radius {exp.keepout_radius_m} m around {exp.keepout_center_xy_m}, "
+        f"time limit {exp.time_limit_s:g} s. The exact configuration is in config.toml.",
+        "",
+        "## Outcomes",
+        "",
+        f"| technique | trials | released | reached (error ≤ {cfg.metrics.goal_radius_m * 1000:g} mm) | timeout | fault |",
+        "|---|---|---|---|---|---|",
+        *(f"| {s.technique} | {s.n_trials} | {s.n_released} | {s.n_reached} | {s.n_timeout} | {s.n_fault} |" for s in summaries),
+        "",
+        "## Results: median [25th–75th percentile] over released trials",
+        "",
+        "| metric | " + " | ".join(techniques) + " |",
+        "|---|" + "---|" * len(techniques),
+        *(f"| {label} [{unit}] | " + " | ".join(_cell(s.stat(f), scale) for s in summaries) + " |" for f, label, unit, scale in METRICS),
+        "| average force along the path, absolute work / path length [N] | "
+        + " | ".join(f"{mean_force_along_path_N(rows, t):.3g}" for t in techniques) + " |",
+        "",
+        *_ratio_table(by),
+        "## Damping against normalised time (figs. 4.10-4.11: figures/damping.png, figures/damping_end.png)",
+        "",
+        "Constant filters: " + ", ".join(f"{t} d = {d:g} N·s/m" for t, d in d_levels.items()) + ".",
+    ]
+    if shape is not None:
+        lines.append(
+            f"VAF (mean over {next(p for p in profiles if p.technique == 'VAF').n_trials} released trials; 'at d_min' = within "
+            f"{AT_MIN_TOL * 100:g} % of d_max - d_min above d_min): the longest stretch at d_min starts at t/T = "
+            f"{shape.t_settle:.2f} and lasts {shape.settled_share * 100:.0f} % of t/T ({shape.share_at_min * 100:.0f} % at d_min "
+            f"in all); in the last {END_WINDOW * 100:g} % the mean peaks at {shape.end_peak_fraction * 100:.0f} % of the way "
+            f"d_min -> d_max; time-averaged {shape.mean_Ns_per_m:.0f} N·s/m."
+        )
+    lines += ["", "## Compared with the thesis (EXPERIMENTS.md sec. 2; real people, one robot)", ""]
+    if claims:
+        lines += [
+            "| topic | thesis | here | agrees |",
+            "|---|---|---|---|",
+            *(f"| {c.topic} | {c.thesis} | {c.measured} | {'yes' if c.agrees else 'no'} |" for c in claims),
+            "",
+            "Tolerances for 'agrees': time ratios within ±0.10, damping times within ±10 % of t/T, error 'about equal' "
+            "within a factor 1.25, braking peak ≥ 80 % of the way to d_max; orderings must match exactly. Energy is "
+            "compared on both work measures because the thesis does not define its measure.",
+            "",
+            "## Where and why they differ",
+            "",
+            "The operator model was built from physiological ranges and not tuned to the thesis (EXPERIMENTS.md §1); "
+            "the statements below are generated from this campaign's numbers.",
+            "",
+            *(f"- {text}" for text in _why(by, rows, claims, shape, cfg)),
+        ]
+    else:
+        lines.append("Not compared: some technique has no released trial (see Outcomes).")
+    lines += [
+        "",
+        "## Not reproduced",
+        "",
+        "The thesis's questionnaire (perceived effort and ease of approaching the goal, figs. 4.12-4.13) has no synthetic "
+        "equivalent: a synthetic operator reports nothing. No proxy is reported for it; the average force along the path "
+        "above is a measured quantity, not a perceived one.",
+        "",
+        "## Metric definitions",
+        "",
+        definitions(cfg.metrics),
+        "## Files",
+        "",
+        "- trials.csv: one row per trial (key, order, seed, metrics, outcome, the volunteer's parameters as vol.* columns)",
+        "- series.csv: per trial, d_xy and the horizontal grip path (x_m, y_m) on 101 points of t/T",
+        "- damping_profile.csv: per technique, mean and 25th/75th percentile of d_xy against t/T",
+        "- figures/: time.png, energy.png, error.png, path_length.png (figs. 4.6-4.9), damping.png, damping_end.png "
+        "(figs. 4.10-4.11), paths.png (top view)",
+        "- config.toml: the exact configuration; `vaf campaign --config config.toml --out <dir>` reruns it",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+class ReportFiles(NamedTuple):
+    summary: Path
+    damping_profile: Path
+    figures: tuple[Path, ...]
+
+
+def write_report(cfg: CampaignConfig, rows: Sequence[TrialRow], series: Sequence[TrialSeries], out_dir: Path) -> ReportFiles:
+    """damping_profile.csv, figures/*.png and summary.md of a finished campaign."""
+    from experiments.figures import write_figures
+
+    profiles = damping_profiles(rows, series, cfg.experiment.techniques)
+    profile_path = out_dir / DAMPING_PROFILE_FILE
+    write_damping_profiles(profile_path, profiles)
+    figures = write_figures(rows, series, profiles, cfg, out_dir / "figures")
+    summary_path = out_dir / "summary.md"
+    summary_path.write_text(render_summary(cfg, rows, profiles), encoding="utf-8")
+    return ReportFiles(summary_path, profile_path, tuple(figures))

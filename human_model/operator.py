@@ -1,0 +1,413 @@
+"""The synthetic operator: the five layers put together, stepped once per control period.
+
+Per period, from the TRUE handle state (p, v):
+  1. perception: sight gets (p, own plan) `visual_delay_s` late, touch gets (own force, v, dither)
+     `haptic_delay_s` late (`DelayLine`s);
+  2. touch: felt resistance R̂ (smoothed |f|/|v|), the extremum seeker's gradient, the effort pace κ;
+  3. plan: the intended point p_plan moves at planned speed σ along heading h
+       reach        route re-planned around the column, minimum-jerk pace, effort limit, haptic steering;
+       unknown_goal heading from extremum seeking only, stops when every way feels heavy;
+       stiff_arm    back-and-forth along the task's axis with the co-contraction stiffness;
+     σ never exceeds what the preferred force buys against the felt load (F_pref / R̂), nor a speed that
+     would reach the column in less than `CONTACT_TIME_S`;
+  4. neural target: v_d = σh + g_vis·e_seen  (e_seen: the plan as it was, minus the handle as seen,
+     both `visual_delay_s` ago, an efference-copy comparison; across the path only while moving, plus
+     a push away from the column if the handle is seen inside half the margin),
+     x_d = p_plan + R̂ v_d / K_h + tremor (the push the felt load needs, as a lead of the equilibrium point);
+  5. the arm: f = sat(K_h(x_d - x) + B_h(v_d - v)) - m_hand a, plus force noise.
+Release: reach, at rest with the seen goal error within tolerance (held `REST_DWELL_S`); unknown
+goal, at rest after the felt arrival; any mode, at the task's time limit.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from enum import StrEnum
+from typing import NamedTuple
+
+import numpy as np
+
+from human_model.arm import ArmImpedance
+from human_model.errors import HumanModelError
+from human_model.feedback import REST_SPEED_M_PER_S, DelayLine, ReleaseMonitor
+from human_model.haptics import ArrivalFeeler, ExtremumSeeker, FeltResistance, SteadyPace
+from human_model.params import VolunteerParams
+from human_model.planner import (
+    MIN_JERK_PEAK_SPEED,
+    EffortPace,
+    min_jerk_position,
+    min_jerk_speed,
+    min_jerk_speed_at_share,
+    plan_route,
+    route_step,
+)
+from human_model.task import Task
+from human_model.tremor import ForceNoise, NormalStream, Tremor
+
+MIN_MOVE_DURATION_S = 0.6  # the unloaded plan never takes less than this [s]
+HAPTIC_MAX_DEVIATION_RAD = math.radians(60.0)  # reach: largest felt-easier deviation from the route
+HAPTIC_RETURN_S = 2.0  # reach: without a felt gradient the deviation fades back over this time [s]
+STEER_FADE_M = 0.10  # reach: dither and deviation fade out over the last this-much of the route [m]
+GOAL_REACHED_M = 1e-4  # the plan point snaps onto the goal this close to it [m]
+CONTACT_TIME_S = 1.0  # heading at the column, the plan keeps at least this time to contact [s]
+EXPLORE_RAMP_S = 1.0  # unknown goal: the plan speeds up over this time [s]
+STOP_RAMP_S = 0.5  # unknown goal: and stops over this time once it feels arrived [s]
+EAGER_MAX = 3.0  # unknown goal: turning gain multiplier when it feels heavy (felt R / easiest R, capped)
+# The felt resistance starts from the load the volunteers got used to before the trials: they first
+# guided the robot with IAF-M (250 N·s/m), then IAF-L (100 N·s/m) (thesis §4.3); about their geometric mean.
+RESISTANCE_PRIOR_NS_PER_M = 150.0
+
+
+class Phase(StrEnum):
+    TRANSPORT = "transport"  # reach: moving along the route
+    CORRECT = "correct"  # reach: plan at the goal, correcting what is seen
+    EXPLORE = "explore"  # unknown goal: following what feels easiest
+    STOP = "stop"  # unknown goal: it feels arrived, braking
+    STIFF = "stiff"  # stiff-arm back-and-forth
+    RELEASED = "released"  # let go: done
+    TIMEOUT = "timeout"  # let go at the time limit
+
+
+class OperatorDiagnostics(NamedTuple):
+    p_world_intended: np.ndarray  # (3,) neural target x_d [m]
+    v_planned_m_s: float  # planned speed σ [m/s]
+    resistance_Ns_per_m: float  # felt force per unit speed R̂ [N·s/m]
+    heading: np.ndarray  # (3,) unit planned push/motion direction
+    phase: str  # a `Phase` value
+
+
+class OperatorOutput(NamedTuple):
+    force_world_N: np.ndarray  # (3,) force the hand applies at the grip [N]
+    released: bool  # the hand let go: the trial is over
+    diag: OperatorDiagnostics
+
+
+def _rotate(x: float, y: float, angle_rad: float) -> tuple[float, float]:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return c * x - s * y, s * x + c * y
+
+
+def _smoothstep(x: float) -> float:
+    """Minimum-jerk 0→1 ramp over x ∈ [0, 1]."""
+    return min_jerk_position(x)
+
+
+class Operator:
+    """One synthetic volunteer doing one task; `step` once per control period with the true handle state."""
+
+    def __init__(self, params: VolunteerParams, task: Task, seed: int) -> None:
+        if not isinstance(params, VolunteerParams):
+            raise HumanModelError(f"params must be a VolunteerParams, got {type(params).__name__}")
+        if not isinstance(task, Task):
+            raise HumanModelError(f"task must be a Task, got {type(task).__name__}")
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise HumanModelError(f"seed={seed!r} must be an integer >= 0")
+        self.params, self.task, self.seed = params, task, int(seed)
+        rng = np.random.default_rng(self.seed)
+        err_angle, dither_phase, heading0 = (2.0 * math.pi * u for u in rng.random(3).tolist())
+        normals = NormalStream(rng)
+
+        pp = params
+        stiff = task.mode == "stiff_arm"
+        k = pp.cocontraction_stiffness_N_per_m if stiff else pp.arm_stiffness_N_per_m
+        b = pp.stiff_arm_damping_Ns_per_m if stiff else pp.arm_damping_Ns_per_m
+        self.arm = ArmImpedance(k, b, pp.hand_mass_kg, pp.peak_force_N)
+        e = pp.goal_perception_error_m
+        self.goal_seen_xy = (task.p_goal_world[0] + e * math.cos(err_angle),
+                             task.p_goal_world[1] + e * math.sin(err_angle))
+        self.route_radius_m = task.keepout_radius_m + pp.safety_margin_m if task.keepout_radius_m > 0 else 0.0
+        self.safe_radius_m = task.keepout_radius_m + 0.5 * pp.safety_margin_m
+        self.visual = DelayLine(pp.visual_delay_s)
+        self.haptic = DelayLine(pp.haptic_delay_s)
+        self.felt = FeltResistance(RESISTANCE_PRIOR_NS_PER_M)
+        self.seeker = ExtremumSeeker(0.0 if stiff else pp.haptic_dither_amp_rad, pp.haptic_dither_freq_Hz,
+                                     dither_phase)
+        self.pace = EffortPace(pp.preferred_force_N, pp.effort_adapt_rate_per_s)
+        self.steady = SteadyPace()
+        self._listening = False  # the extremum seeker uses the felt resistance (steady pace)
+        self.release = ReleaseMonitor()
+        self.arrival = ArrivalFeeler(pp.arrival_resistance_ratio)
+        self.tremor = Tremor(pp.tremor_freq_Hz, pp.tremor_amp_m, normals)
+        self.noise = ForceNoise(pp.force_noise_N, normals)
+
+        self.phase = Phase.STIFF if stiff else Phase.TRANSPORT if task.mode == "reach" else Phase.EXPLORE
+        self.heading_rad = heading0  # unknown goal: heading of the search (random start) [rad]
+        self.deviation_rad = 0.0  # reach: felt-easier deviation from the route [rad]
+        self.side = 0
+        self._slide_side = 0  # at a wall: +1 sliding counter-clockwise around the column, -1 clockwise
+        self.tau = 0.0  # minimum-jerk phase of the accelerating half
+        self.length0_m = 0.0
+        self.duration_s = MIN_MOVE_DURATION_S
+        self.sigma_m_s = 0.0
+        self.stop_from_m_s = 0.0
+        self.t_stop_s = 0.0
+        self.h = (1.0, 0.0, 0.0)  # planned push direction, dither included
+        self.h_path = (1.0, 0.0, 0.0)  # the same without the dither: the direction the plan travels
+        self._t0: float | None = None
+        self._t_prev = 0.0
+        self._v_prev = (0.0, 0.0, 0.0)
+        self._p0 = (0.0, 0.0, 0.0)
+        self._plan = [0.0, 0.0, 0.0]
+        self._released_output: OperatorOutput | None = None
+
+    # --- the period ----------------------------------------------------------------------------
+
+    def step(self, t_s: float, p_world_handle: np.ndarray, v_world_handle: np.ndarray) -> OperatorOutput:
+        """Force the hand applies now, from the true handle position [m] and velocity [m/s], (3,) each."""
+        if self._released_output is not None:
+            return self._released_output
+        if isinstance(p_world_handle, np.ndarray):
+            p_world_handle = p_world_handle.tolist()
+        if isinstance(v_world_handle, np.ndarray):
+            v_world_handle = v_world_handle.tolist()
+        px, py, pz = p_world_handle
+        vx, vy, vz = v_world_handle
+        t = float(t_s)
+        if not all(map(math.isfinite, (t, px, py, pz, vx, vy, vz))):
+            raise HumanModelError(f"non-finite operator input at t_s={t_s!r}: p={p_world_handle!r}, "
+                                  f"v={v_world_handle!r}")
+        if self._t0 is None:
+            self._start(t, (px, py, pz), (vx, vy, vz))
+            dt = 0.0
+        else:
+            dt = t - self._t_prev
+            if not dt > 0.0:
+                raise HumanModelError(f"t_s={t_s!r} must increase from step to step (previous {self._t_prev!r})")
+        t_rel = t - self._t0  # type: ignore[operator]
+        if t_rel >= self.task.time_limit_s:
+            return self._let_go(Phase.TIMEOUT)
+        if dt > 0.0:
+            ax, ay, az = (vx - self._v_prev[0]) / dt, (vy - self._v_prev[1]) / dt, (vz - self._v_prev[2]) / dt
+        else:
+            ax = ay = az = 0.0
+        self._t_prev, self._v_prev = t, (vx, vy, vz)
+
+        # 1. perception
+        plan = self._plan
+        self.visual.push(t, (px, py, pz, plan[0], plan[1], plan[2]))
+        sx, sy, sz, qx, qy, qz = self.visual.read(t)  # seen handle, own plan then
+        fhx, fhy, fhz, vhx, vhy, vhz, dither_felt = self.haptic.read(t)
+        # 2. touch
+        log_r = self.felt.update(dt, (fhx, fhy, fhz), (vhx, vhy, vhz))
+        if log_r is not None:
+            self.seeker.update(dt, log_r, dither_felt, self._listening)
+        kappa = self.pace.update(dt, math.sqrt(fhx * fhx + fhy * fhy + fhz * fhz))
+        dither = self.seeker.dither_rad(t_rel)
+        # 3. plan; the intent waits for a handle that lags beyond what the arm can pull (peak force / K_h)
+        hx, hy = self.h_path[0], self.h_path[1]
+        lag = (qx - sx) * hx + (qy - sy) * hy
+        kappa *= min(max(1.0 - lag * self.arm.stiffness_N_per_m / self.arm.peak_force_N, 0.0), 1.0)
+        if self.phase is Phase.STIFF:
+            dither = 0.0
+            self._plan_stiff(t_rel)
+        elif self.task.mode == "reach":
+            dither = self._plan_reach(dt, kappa, dither)
+        else:
+            self._plan_unknown(dt, t_rel, kappa, dither, math.hypot(sx - self._p0[0], sy - self._p0[1]))
+        sigma, (hx, hy, hz) = self.sigma_m_s, self.h
+        self._listening = self.steady.update(dt, sigma)
+        # 4. neural target
+        g = self.params.visual_gain_per_s
+        ex, ey, ez = qx - sx, qy - sy, qz - sz
+        if self.phase is Phase.TRANSPORT or self.phase is Phase.EXPLORE or self.phase is Phase.STOP:
+            ux, uy = self.h_path[0], self.h_path[1]
+            along = ex * ux + ey * uy  # no hurrying to catch up with the plan: correct across its path only
+            ex, ey = ex - along * ux, ey - along * uy
+        ex, ey = self._keep_clear(sx, sy, ex, ey, outer=False)  # nor correcting through the column
+        ex, ey = self._push_off(sx, sy, ex, ey)
+        vdx, vdy, vdz = sigma * hx + g * ex, sigma * hy + g * ey, sigma * hz + g * ez
+        r_hat = self.felt.value_Ns_per_m
+        lead = r_hat / self.arm.stiffness_N_per_m
+        tx, ty, tz = self.tremor.step(dt)
+        xd = (plan[0] + lead * vdx + tx, plan[1] + lead * vdy + ty, plan[2] + lead * vdz + tz)
+        # 5. the arm
+        fx, fy, fz = self.arm.force(xd, (vdx, vdy, vdz), (px, py, pz), (vx, vy, vz), (ax, ay, az))
+        nx, ny, nz = self.noise.step(dt)
+        fx, fy, fz = fx + nx, fy + ny, fz + nz
+        self.haptic.push(t, (fx, fy, fz, vx, vy, vz, dither))
+        if dt > 0.0:
+            plan[0] += sigma * hx * dt
+            plan[1] += sigma * hy * dt
+            plan[2] += sigma * hz * dt
+        if self._release_due(dt, sx, sy, math.sqrt(vhx * vhx + vhy * vhy + vhz * vhz)):
+            return self._let_go(Phase.RELEASED)
+        diag = OperatorDiagnostics(np.array(xd), sigma, r_hat, np.array(self.h), self.phase.value)
+        return OperatorOutput(np.array((fx, fy, fz)), False, diag)
+
+    # --- helpers -------------------------------------------------------------------------------
+
+    def _start(self, t: float, p: tuple[float, float, float], v: tuple[float, float, float]) -> None:
+        """First period: the operator sees where the handle is and plans from there."""
+        self._t0 = self._t_prev = t
+        self._v_prev = v
+        self._p0 = p
+        self._plan = list(p)
+        self.haptic.push(t, (0.0, 0.0, 0.0, v[0], v[1], v[2], 0.0))
+        task = self.task
+        if task.mode == "reach":
+            route = plan_route(p[:2], self.goal_seen_xy, task.keepout_center_xy, self.route_radius_m)
+            self.side = route.side
+            self.length0_m = route.length_m
+            self.duration_s = max(MIN_JERK_PEAK_SPEED * route.length_m / self.params.preferred_peak_speed_m_per_s,
+                                  MIN_MOVE_DURATION_S)
+            if route.length_m <= GOAL_REACHED_M:
+                self.phase = Phase.CORRECT
+                self._plan[:2] = self.goal_seen_xy
+        elif task.mode == "stiff_arm":
+            self.h = self.h_path = task.stiff_arm_axis
+
+    def _plan_reach(self, dt: float, kappa: float, dither: float) -> float:
+        """Move the plan along the re-planned route; returns the dither actually applied [rad]."""
+        if self.phase is Phase.CORRECT:
+            self.sigma_m_s = 0.0
+            return 0.0
+        plan, (gx, gy), (cx, cy) = self._plan, self.goal_seen_xy, self.task.keepout_center_xy
+        hx, hy, remaining, self.side = route_step(plan[0], plan[1], gx, gy, cx, cy, self.route_radius_m, self.side)
+        if remaining <= GOAL_REACHED_M:
+            self.phase = Phase.CORRECT
+            plan[0], plan[1] = gx, gy
+            self.sigma_m_s = 0.0
+            return 0.0
+        pp = self.params
+        dev = self.deviation_rad + dt * (-pp.haptic_gain_rad_per_s * self.seeker.gradient
+                                         - self.deviation_rad / HAPTIC_RETURN_S)
+        self.deviation_rad = min(max(dev, -HAPTIC_MAX_DEVIATION_RAD), HAPTIC_MAX_DEVIATION_RAD)
+        fade = min(remaining / STEER_FADE_M, 1.0)
+        dither *= fade
+        hx, hy = self._clear_heading(plan[0], plan[1], *_rotate(hx, hy, pp.haptic_weight * self.deviation_rad * fade),
+                                     outer=False)
+        self.h_path = (hx, hy, 0.0)
+        hx, hy = self._clear_heading(plan[0], plan[1], *_rotate(hx, hy, dither), outer=False)
+        # cruise: the unloaded bell's peak, slowed by the pace, never above what the preferred force buys
+        cruise = min(kappa * MIN_JERK_PEAK_SPEED * self.length0_m / self.duration_s, self._effort_speed_m_s())
+        # braking: the second half of a minimum-jerk bell of duration T0 peaking at the cruise speed
+        stroke_m = cruise * self.duration_s / MIN_JERK_PEAK_SPEED
+        shape_t = min_jerk_speed(self.tau) if self.tau < 0.5 else MIN_JERK_PEAK_SPEED
+        shape_d = min_jerk_speed_at_share(min(remaining / stroke_m, 0.5)) if stroke_m > 0.0 else 0.0
+        sigma = self._approach_limit(plan[0], plan[1], hx, hy, cruise / MIN_JERK_PEAK_SPEED * min(shape_t, shape_d))
+        if dt > 0.0:
+            sigma = min(sigma, remaining / dt)  # never step past the goal
+        self.tau += kappa * dt / self.duration_s
+        self.sigma_m_s, self.h = sigma, (hx, hy, 0.0)
+        return dither
+
+    def _plan_unknown(self, dt: float, t_rel: float, kappa: float, dither: float, travelled_m: float) -> None:
+        """Explore: head where it feels easiest; stop once every way feels heavy."""
+        pp = self.params
+        if self.phase is Phase.EXPLORE:
+            # the heavier it feels compared with the easiest felt so far, the more eagerly it turns
+            best = self.arrival.log_best
+            eager = 1.0 if best is None else min(math.exp(self.felt.log_value - best), EAGER_MAX)
+            self.heading_rad -= dt * eager * pp.haptic_gain_rad_per_s * self.seeker.gradient
+            plan, th = self._plan, self.heading_rad
+            ux, uy = self._clear_heading(plan[0], plan[1], math.cos(th), math.sin(th), outer=True)
+            at_wall = ux != math.cos(th) or uy != math.sin(th)
+            if at_wall:  # sliding along the column or the workspace edge: that is the heading now
+                self.heading_rad = math.atan2(uy, ux)
+            self.h_path = (ux, uy, 0.0)
+            self.h = (*self._clear_heading(plan[0], plan[1], *_rotate(self.h_path[0], self.h_path[1], dither),
+                                           outer=True), 0.0)
+            cruise = min(kappa * pp.explore_speed_m_per_s, self._effort_speed_m_s())
+            sigma = cruise * _smoothstep(t_rel / EXPLORE_RAMP_S)
+            self.sigma_m_s = self._approach_limit(plan[0], plan[1], self.h[0], self.h[1], sigma)
+            if self.arrival.update(dt, self.felt.log_value, travelled_m, self._listening and not at_wall):
+                self.phase, self.stop_from_m_s, self.t_stop_s = Phase.STOP, self.sigma_m_s, t_rel
+        else:
+            self.sigma_m_s = self.stop_from_m_s * (1.0 - _smoothstep((t_rel - self.t_stop_s) / STOP_RAMP_S))
+
+    def _effort_speed_m_s(self) -> float:
+        """The speed the preferred force buys against the felt resistance: the plan never asks for more."""
+        return self.params.preferred_force_N / self.felt.value_Ns_per_m
+
+    def _approach_limit(self, x: float, y: float, hx: float, hy: float, sigma: float) -> float:
+        """Speed capped so that heading at the column, contact stays at least `CONTACT_TIME_S` away."""
+        task = self.task
+        if task.keepout_radius_m <= 0.0:
+            return sigma
+        cx, cy = task.keepout_center_xy
+        dx, dy = x - cx, y - cy
+        dist = math.hypot(dx, dy)
+        closing = -(hx * dx + hy * dy) / dist  # share of the heading that points at the column
+        if closing <= 0.0:
+            return sigma
+        return min(sigma, max(dist - task.keepout_radius_m, 0.0) / (CONTACT_TIME_S * closing))
+
+    def _plan_stiff(self, t_rel: float) -> None:
+        """Back-and-forth of the task's amplitude and rate, faded in over one cycle; the plan is set directly."""
+        task = self.task
+        w = 2.0 * math.pi * task.stiff_arm_freq_Hz
+        ramp_s = 1.0 / task.stiff_arm_freq_Hz
+        x = t_rel / ramp_s
+        amp = task.stiff_arm_amplitude_m * _smoothstep(x)
+        amp_rate = task.stiff_arm_amplitude_m * min_jerk_speed(x) / ramp_s
+        offset = amp * math.sin(w * t_rel)
+        rate = amp_rate * math.sin(w * t_rel) + amp * w * math.cos(w * t_rel)
+        ux, uy, uz = task.stiff_arm_axis
+        p0 = self._p0
+        self._plan[:] = (p0[0] + offset * ux, p0[1] + offset * uy, p0[2] + offset * uz)
+        self.sigma_m_s = abs(rate)
+        sign = 1.0 if rate >= 0.0 else -1.0
+        self.h = self.h_path = (sign * ux, sign * uy, sign * uz)
+
+    def _keep_clear(self, x: float, y: float, ux: float, uy: float, outer: bool) -> tuple[float, float]:
+        """Vector (ux, uy) at point (x, y) without its part into the column (inside the half margin) or,
+        if `outer`, out of the workspace."""
+        (cx, cy), task = self.task.keepout_center_xy, self.task
+        dx, dy = x - cx, y - cy
+        dist = math.hypot(dx, dy)
+        if dist == 0.0:
+            return ux, uy
+        nx, ny = dx / dist, dy / dist
+        radial = ux * nx + uy * ny
+        inward = task.keepout_radius_m > 0.0 and dist < self.safe_radius_m and radial < 0.0
+        outward = outer and dist > task.workspace_radius_m and radial > 0.0
+        if inward or outward:
+            return ux - radial * nx, uy - radial * ny
+        return ux, uy
+
+    def _push_off(self, x: float, y: float, ex: float, ey: float) -> tuple[float, float]:
+        """Seen handle inside the half margin: add the outward error back to it (a correction away from the column)."""
+        task = self.task
+        if task.keepout_radius_m <= 0.0:
+            return ex, ey
+        cx, cy = task.keepout_center_xy
+        dx, dy = x - cx, y - cy
+        dist = math.hypot(dx, dy)
+        if dist >= self.safe_radius_m or dist == 0.0:
+            return ex, ey
+        depth = (self.safe_radius_m - dist) / dist
+        return ex + depth * dx, ey + depth * dy
+
+    def _clear_heading(self, x: float, y: float, hx: float, hy: float, outer: bool) -> tuple[float, float]:
+        """Unit heading at (x, y) kept clear (`_keep_clear`). At a wall it slides along it, keeping the
+        side it first slid to while it stays there (heading straight at the wall gives no side)."""
+        ux, uy = self._keep_clear(x, y, hx, hy, outer)
+        if ux == hx and uy == hy:
+            self._slide_side = 0
+            return hx, hy
+        cx, cy = self.task.keepout_center_xy
+        dist = math.hypot(x - cx, y - cy)
+        tx, ty = -(y - cy) / dist, (x - cx) / dist  # counter-clockwise tangent of the wall
+        along = ux * tx + uy * ty
+        if self._slide_side == 0:
+            self._slide_side = 1 if along >= 0.0 else -1
+        if along * self._slide_side < 0.2:  # (nearly) head-on: keep sliding the same way
+            return self._slide_side * tx, self._slide_side * ty
+        norm = math.hypot(ux, uy)
+        return ux / norm, uy / norm
+
+    def _release_due(self, dt: float, seen_x: float, seen_y: float, felt_speed: float) -> bool:
+        if self.phase is Phase.CORRECT:
+            gx, gy = self.goal_seen_xy
+            close = math.hypot(gx - seen_x, gy - seen_y) <= self.params.tolerance_m
+            return self.release.update(dt, close and felt_speed < REST_SPEED_M_PER_S)
+        if self.phase is Phase.STOP:
+            return self.release.update(dt, self.sigma_m_s == 0.0 and felt_speed < REST_SPEED_M_PER_S)
+        return False
+
+    def _let_go(self, phase: Phase) -> OperatorOutput:
+        self.phase = phase
+        diag = OperatorDiagnostics(np.array(self._plan), 0.0, self.felt.value_Ns_per_m, np.array(self.h), phase.value)
+        self._released_output = OperatorOutput(np.zeros(3), True, diag)
+        return self._released_output

@@ -1,0 +1,106 @@
+"""What the operator is asked to do: reach a goal, find an unknown one, or move with a stiff arm."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from human_model.errors import HumanModelError
+
+MODES = ("reach", "unknown_goal", "stiff_arm")
+
+
+def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise HumanModelError(f"{name}={value!r} must hold {n} finite numbers") from None
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise HumanModelError(f"{name}={value!r} must hold {n} finite numbers (shape ({n},))")
+    return tuple(float(x) for x in arr)
+
+
+def _check_range(name: str, value: object, lo: float, hi: float, unit: str) -> float:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and lo <= value <= hi):  # type: ignore[arg-type]
+        raise HumanModelError(f"{name}={value!r} must be in [{lo}, {hi}] {unit}")
+    return float(value)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One trial's instructions, world frame W (z up), SI units. Vectors are stored as float tuples.
+
+    The goal is the vertical line through `p_goal_world`'s xy (its z is ignored for errors). In
+    "stiff_arm" mode the goal is ignored: the operator moves the handle back and forth along
+    `stiff_arm_axis` (amplitude 0: it holds the handle) with a co-contracted arm.
+    """
+
+    p_start_world: tuple[float, float, float]  # (3,) grip at the start [m]
+    p_goal_world: tuple[float, float, float]  # (3,) a point of the goal line [m]
+    goal_known: bool = True  # False only with mode "unknown_goal"
+    keepout_center_xy: tuple[float, float] = (0.0, 0.0)  # (2,) axis of the robot's column [m]
+    keepout_radius_m: float = 0.25  # 0: no keep-out zone [m]
+    time_limit_s: float = 40.0  # the operator lets go at this time [s]
+    mode: str = "reach"  # "reach" | "unknown_goal" | "stiff_arm"
+    workspace_radius_m: float = 0.9  # horizontal radius around the column holding start and goal [m]
+    stiff_arm_amplitude_m: float = 0.10  # back-and-forth half-stroke [m]
+    stiff_arm_freq_Hz: float = 0.4  # back-and-forth rate [Hz]
+    stiff_arm_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # (3,) stroke direction, normalised here
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "p_start_world", _finite_tuple("p_start_world", self.p_start_world, 3))
+        set_(self, "p_goal_world", _finite_tuple("p_goal_world", self.p_goal_world, 3))
+        set_(self, "keepout_center_xy", _finite_tuple("keepout_center_xy", self.keepout_center_xy, 2))
+        if self.mode not in MODES:
+            raise HumanModelError(f"mode={self.mode!r} is not valid; choose one of {', '.join(map(repr, MODES))}")
+        if not isinstance(self.goal_known, (bool, np.bool_)):
+            raise HumanModelError(f"goal_known={self.goal_known!r} must be a bool")
+        set_(self, "goal_known", bool(self.goal_known))
+        if self.mode == "unknown_goal" and self.goal_known:
+            raise HumanModelError("mode='unknown_goal' needs goal_known=False")
+        if self.mode == "reach" and not self.goal_known:
+            raise HumanModelError("goal_known=False needs mode='unknown_goal'")
+        set_(self, "keepout_radius_m", _check_range("keepout_radius_m", self.keepout_radius_m, 0.0, 2.0, "m"))
+        set_(self, "time_limit_s", _check_range("time_limit_s", self.time_limit_s, 0.1, 3600.0, "s"))
+        set_(self, "workspace_radius_m",
+             _check_range("workspace_radius_m", self.workspace_radius_m, 0.05, 5.0, "m"))
+        set_(self, "stiff_arm_amplitude_m",
+             _check_range("stiff_arm_amplitude_m", self.stiff_arm_amplitude_m, 0.0, 0.3, "m"))
+        set_(self, "stiff_arm_freq_Hz", _check_range("stiff_arm_freq_Hz", self.stiff_arm_freq_Hz, 0.05, 2.0, "Hz"))
+        axis = _finite_tuple("stiff_arm_axis", self.stiff_arm_axis, 3)
+        norm = math.sqrt(sum(a * a for a in axis))
+        if norm < 1e-9:
+            raise HumanModelError(f"stiff_arm_axis={self.stiff_arm_axis!r} must be a non-zero direction")
+        set_(self, "stiff_arm_axis", tuple(a / norm for a in axis))
+        if self.workspace_radius_m <= self.keepout_radius_m:
+            raise HumanModelError(
+                f"workspace_radius_m={self.workspace_radius_m!r} must be > keepout_radius_m={self.keepout_radius_m!r}"
+            )
+        points = [("p_start_world", self.p_start_world)]
+        if self.mode == "stiff_arm":
+            a = self.stiff_arm_amplitude_m
+            for sign, label in ((1.0, "+"), (-1.0, "-")):
+                end = tuple(p + sign * a * u for p, u in zip(self.p_start_world, self.stiff_arm_axis))
+                points.append((f"stroke end p_start_world {label} amplitude·axis", end))
+        else:
+            points.append(("p_goal_world", self.p_goal_world))
+        for name, p in points:
+            r = self.horizontal_distance_to_keepout_center_m(p)
+            if r <= self.keepout_radius_m:
+                raise HumanModelError(
+                    f"{name}={tuple(p)!r} lies inside the keep-out cylinder (horizontal distance {r:.3f} m "
+                    f"<= keepout_radius_m={self.keepout_radius_m} around {self.keepout_center_xy})"
+                )
+            if r > self.workspace_radius_m:
+                raise HumanModelError(
+                    f"{name}={tuple(p)!r} lies outside the workspace (horizontal distance {r:.3f} m "
+                    f"> workspace_radius_m={self.workspace_radius_m})"
+                )
+
+    def horizontal_distance_to_keepout_center_m(self, p_world: tuple[float, ...]) -> float:
+        """Horizontal distance from a point to the column's axis [m]."""
+        return math.hypot(p_world[0] - self.keepout_center_xy[0], p_world[1] - self.keepout_center_xy[1])

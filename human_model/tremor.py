@@ -1,0 +1,95 @@
+"""Layer 5: noise. Physiological tremor (narrow-band, 8–12 Hz) and low-frequency force noise.
+
+Tremor: per axis an AR(2) process with poles r·e^{±iθ}, r = exp(-ζω0T) (a discretised lightly damped
+resonator driven by white noise, ζ = `TREMOR_DAMPING_RATIO`), θ set so that the spectrum peaks exactly
+at the volunteer's frequency ω0, scaled to the volunteer's RMS displacement. It is added to the neural
+target x_d, so the arm's stiffness turns it into force.
+Force noise: per axis a first-order (Ornstein–Uhlenbeck) process with corner `FORCE_NOISE_CORNER_HZ`
+and the volunteer's RMS. The random numbers come in blocks, drawn the same way whatever the inputs,
+so a seed fixes the whole noise trace.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+TREMOR_DAMPING_RATIO = 0.1  # half-power bandwidth ≈ 2ζ f0 ≈ 2 Hz at 10 Hz: a narrow peak
+FORCE_NOISE_CORNER_HZ = 3.0  # force fluctuations are mostly slow (< 5 Hz) [Hz]
+_BLOCK = 4096
+
+
+class NormalStream:
+    """Standard normal numbers, drawn from `rng` in blocks (cheap one at a time)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._block: list[float] = []
+        self._i = 0
+
+    def take3(self) -> tuple[float, float, float]:
+        if self._i + 3 > len(self._block):
+            self._block = self._rng.standard_normal(_BLOCK * 3).tolist()
+            self._i = 0
+        i, b = self._i, self._block
+        self._i = i + 3
+        return b[i], b[i + 1], b[i + 2]
+
+
+class Tremor:
+    """Narrow-band tremor displacement (3,) [m], RMS `amp_m` per axis, peak near `freq_Hz`."""
+
+    def __init__(self, freq_Hz: float, amp_m: float, normals: NormalStream) -> None:
+        self.freq_Hz = freq_Hz
+        self.amp_m = amp_m
+        self._normals = normals
+        self._dt_s = 0.0
+        self._a1 = self._a2 = self._b = 0.0
+        self._x1 = [0.0, 0.0, 0.0]  # x[k-1]
+        self._x2 = [0.0, 0.0, 0.0]  # x[k-2]
+
+    def _coefficients(self, dt_s: float) -> None:
+        w0 = 2.0 * math.pi * self.freq_Hz * dt_s
+        r = math.exp(-TREMOR_DAMPING_RATIO * w0)
+        # pole angle that puts the spectral peak exactly at freq_Hz: for AR(2), cos ω_peak = cos θ (1 + r²)/(2r)
+        theta = math.acos(math.cos(w0) * 2.0 * r / (1.0 + r * r))
+        a1, a2 = 2.0 * r * math.cos(theta), -r * r
+        var_per_unit_b2 = (1.0 - a2) / ((1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1))  # stationary AR(2) variance
+        self._a1, self._a2, self._b = a1, a2, self.amp_m / math.sqrt(var_per_unit_b2)
+        if self._dt_s == 0.0:  # start in the stationary state
+            s = self.amp_m
+            self._x1 = [s * e for e in self._normals.take3()]
+            self._x2 = [s * e for e in self._normals.take3()]
+        self._dt_s = dt_s
+
+    def step(self, dt_s: float) -> tuple[float, float, float]:
+        if dt_s != self._dt_s:
+            self._coefficients(dt_s)
+        e = self._normals.take3()
+        a1, a2, b, x1, x2 = self._a1, self._a2, self._b, self._x1, self._x2
+        x = (a1 * x1[0] + a2 * x2[0] + b * e[0], a1 * x1[1] + a2 * x2[1] + b * e[1], a1 * x1[2] + a2 * x2[2] + b * e[2])
+        self._x2, self._x1 = x1, list(x)
+        return x
+
+
+class ForceNoise:
+    """Low-pass force noise (3,) [N], RMS `rms_N` per axis."""
+
+    def __init__(self, rms_N: float, normals: NormalStream) -> None:
+        self.rms_N = rms_N
+        self._normals = normals
+        self._dt_s = 0.0
+        self._alpha = self._gain = 0.0
+        self._n = [rms_N * e for e in normals.take3()]  # stationary start
+
+    def step(self, dt_s: float) -> tuple[float, float, float]:
+        if dt_s != self._dt_s:
+            self._alpha = math.exp(-2.0 * math.pi * FORCE_NOISE_CORNER_HZ * dt_s)
+            self._gain = self.rms_N * math.sqrt(1.0 - self._alpha * self._alpha)
+            self._dt_s = dt_s
+        e = self._normals.take3()
+        a, g, n = self._alpha, self._gain, self._n
+        out = (a * n[0] + g * e[0], a * n[1] + g * e[1], a * n[2] + g * e[2])
+        self._n = list(out)
+        return out

@@ -1,0 +1,129 @@
+"""The `vaf` command line: commands listed, bad arguments and configuration rejected in one line with exit code 2."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from experiments import cli
+from experiments.campaign import config_from_args, prepare_dir
+from experiments.config_file import CampaignConfig
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    """Run from a temporary folder: a command that starts by mistake writes nothing into the repository."""
+    monkeypatch.chdir(tmp_path)
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of `vaf argv` run in this process."""
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_help_lists_the_commands(capsys):
+    code, out, _ = run_cli(["--help"], capsys)
+    assert code == 0
+    assert "campaign" in out and "bench" in out
+    code, out, _ = run_cli(["campaign", "--help"], capsys)
+    assert code == 0
+    for flag in ("--out", "--volunteers", "--reps", "--seed", "--workers", "--quick", "--config"):
+        assert flag in out
+    code, out, _ = run_cli(["bench", "--help"], capsys)
+    assert code == 0 and "{sim,controller,qp}" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["campaign", "--volunteers", "-3"], "argument --volunteers: -3 is out of range; valid: 1 to 1000"),
+        (["campaign", "--reps", "0"], "argument --reps: 0 is out of range; valid: 1 to 100"),
+        (["campaign", "--workers", "65"], "argument --workers: 65 is out of range; valid: 1 to 64"),
+        (["campaign", "--workers", "0"], "argument --workers: 0 is out of range; valid: 1 to 64"),
+        (["campaign", "--seed", "abc"], "argument --seed: 'abc' is not an integer"),
+        (["campaign", "--volunteer", "3"], "unrecognized arguments: --volunteer 3"),
+        (["bench", "fast"], "argument benchmark: invalid choice: 'fast'"),
+        (["simulate"], "argument COMMAND: invalid choice: 'simulate'"),
+    ],
+)
+def test_bad_arguments_one_line_exit_2(capsys, argv, message):
+    code, out, err = run_cli(argv, capsys)
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err and out == ""
+
+
+def _config(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("[experiment]\nrepetitions = 2\n", "unknown key(s) 'repetitions'"),
+        ("[experiment]\nreps = 0\n", "reps=0 must be an integer in [1, 100]"),
+        ("[controllers.VAF.vaf]\nd_min_Ns_per_m = 500.0\n", "d_min_Ns_per_m=500.0 must be < d_max_Ns_per_m=400.0"),
+        ("[sim]\ntare_s = 'long'\n", "sim.tare_s='long' must be a number"),
+    ],
+)
+def test_bad_config_file_one_line_exit_2(tmp_path, capsys, text, message):
+    path = _config(tmp_path, text)
+    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert code == 2
+    assert message in err and path in err
+    assert err.count("\n") == 1
+    assert not (tmp_path / "out").exists()  # nothing was started
+
+
+def test_missing_config_file(tmp_path, capsys):
+    missing = str(tmp_path / "nope.toml")
+    code, _, err = run_cli(["campaign", "--config", missing], capsys)
+    assert code == 2 and err == f"vaf campaign: error: config file {missing!r} does not exist\n"
+
+
+def test_resume_into_a_different_campaign_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    prepare_dir(CampaignConfig().with_experiment(volunteers=2), out)
+    code, _, err = run_cli(["campaign", "--out", str(out), "--volunteers", "3", "--quiet"], capsys)
+    assert code == 2
+    assert "different configuration" in err and "experiment.volunteers: 3 vs 2" in err
+
+
+def test_config_then_quick_then_flags(tmp_path):
+    path = _config(tmp_path, "[experiment]\nvolunteers = 7\nreps = 4\nseed = 9\n")
+    parse = cli.build_parser().parse_args
+    assert config_from_args(parse(["campaign", "--config", path])).experiment.volunteers == 7
+    exp = config_from_args(parse(["campaign", "--config", path, "--quick", "--reps", "3"])).experiment
+    assert (exp.volunteers, exp.reps, exp.seed) == (5, 3, 9)  # --quick over the file, --reps over --quick
+    assert config_from_args(parse(["campaign"])).experiment.n_trials == 200
+
+
+def test_bench_passes_its_arguments_on(monkeypatch, capsys):
+    seen = []
+    fake = types.ModuleType("fake_bench")
+    fake.main = lambda argv: seen.append(argv) or 3
+    monkeypatch.setitem(sys.modules, "fake_bench", fake)
+    monkeypatch.setattr(cli, "BENCHMARKS", (*cli.BENCHMARKS, ("fake", "fake_bench")))
+    code, _, _ = run_cli(["bench", "fake", "--periods", "10", "-v"], capsys)
+    assert code == 3 and seen == [["--periods", "10", "-v"]]
+
+
+def test_a_real_process_exits_2_without_traceback():
+    proc = subprocess.run([sys.executable, "-m", "experiments.cli", "campaign", "--workers", "100"], cwd=REPO,
+                          env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr == "vaf campaign: error: argument --workers: 100 is out of range; valid: 1 to 64 (see vaf campaign --help)\n"
