@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from experiments.errors import ExperimentConfigError
+from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
 
 TECHNIQUES = ("VAF", "IAF-L", "IAF-M", "IAF-H")
 MAX_VOLUNTEERS = 1000
@@ -32,10 +33,10 @@ class KnownGoalConfig:
     reps: int = 5
     seed: int = 1
     techniques: tuple[str, ...] = TECHNIQUES
-    p_start_world_m: tuple[float, float, float] = (0.10, -0.50, 0.45)  # grip at the start [m]
-    p_goal_xy_m: tuple[float, float] = (0.10, 0.50)  # the goal is the vertical line through this point [m]
-    keepout_center_xy_m: tuple[float, float] = (0.0, 0.0)  # the robot's column
-    keepout_radius_m: float = 0.25
+    p_start_world_m: tuple[float, float, float] = P_START_WORLD_M  # grip at the start [m]
+    p_goal_xy_m: tuple[float, float] = P_GOAL_XY_M  # the goal is the vertical line through this point [m]
+    keepout_center_xy_m: tuple[float, float] = KEEPOUT_CENTER_XY_M  # the robot's column
+    keepout_radius_m: float = KEEPOUT_RADIUS_M
     time_limit_s: float = 60.0  # per trial
 
     def __post_init__(self) -> None:

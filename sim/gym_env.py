@@ -61,20 +61,30 @@ from controller.kinematics import Kinematics, KinematicState
 from controller.min_curvature import Vec3
 from controller.types import Diagnostics, Measurement
 from controller.vaf import LawOutput
-from experiments.known_goal import KnownGoalConfig, make_task
-from human_model.operator import Operator, OperatorOutput, Phase
+from human_model.operator import Operator, OperatorOutput
 from human_model.params import VolunteerParams
 from human_model.population import sample_volunteer
 from human_model.task import Task
 from sim.errors import SimConfigError, SimError
 from sim.ft_sensor import FtSensor
+from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
+from sim.loop import plant_fault
 from sim.plant import Plant, PlantState
-from sim.trial import SimConfig, start_configuration
+from sim.trial import SimConfig, hands_off_tare, start_configuration
 
 #        f_world_N (3)          p_world_grip (3)     v_world_grip (3)     goal - grip xy (2)  m_xy   d_xy
 OBS_LOW = np.array([-300.0] * 3 + [-2.0] * 3 + [-2.0] * 3 + [-4.0] * 2 + [0.0, 0.0], dtype=np.float32)
 OBS_HIGH = np.array([300.0] * 3 + [2.0] * 3 + [2.0] * 3 + [4.0] * 2 + [1000.0, 5000.0], dtype=np.float32)
 REWARD_TERMS = ("reward_time", "reward_effort", "reward_oscillation", "reward_final_error", "reward_fault")
+
+# The known-goal trial of the campaign (experiments/known_goal.py uses the same cell layout).
+DEFAULT_TASK = Task(
+    p_start_world=P_START_WORLD_M,
+    p_goal_world=(*P_GOAL_XY_M, P_START_WORLD_M[2]),
+    keepout_center_xy=KEEPOUT_CENTER_XY_M,
+    keepout_radius_m=KEEPOUT_RADIUS_M,
+    time_limit_s=60.0,
+)
 
 
 @dataclass(frozen=True)
@@ -144,7 +154,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         action_every: int = 5,
         d_range_Ns_per_m: tuple[float, float] = (50.0, 600.0),
         bandwidth_range_rad_s: tuple[float, float] = (2.0, 20.0),
-        task: Task = make_task(KnownGoalConfig()),
+        task: Task = DEFAULT_TASK,
         controller: ControllerConfig = ControllerConfig(),
         agent_sets_parameters: bool = True,
         sim: SimConfig = SimConfig(),
@@ -233,18 +243,13 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         task = self.task
         plant.reset(self._q_start, goal_xy=self._goal_world[:2], start_xy=np.asarray(task.p_start_world)[:2])
         self._sensor = FtSensor(plant.model, self.sim.ft_sensor, rng)
-        zeros6, zeros3 = np.zeros(6), np.zeros(3)
-        samples = []
-        for _ in range(int(round(self.sim.tare_s / plant.cfg.period_s))):
-            plant.advance(self._q_start, zeros6, zeros3)
-            w, _ = self._sensor.read(plant.data, plant.data.time)
-            samples.append(w)
+        w_tare = hands_off_tare(plant, self._sensor, self._q_start, self.sim.tare_s)
         self._state: PlantState = plant.state()
         if self._law is not None:  # before the first action: the config's constant m, d
             adm = self._controller.config.admittance
             self._law.set_parameters(adm.m_kg, adm.d_Ns_per_m)
         self._controller.reset(self._state.q_rad, self._goal_world, plant.data.time)
-        self._controller.tare(np.mean(samples, axis=0), self._state.q_rad)
+        self._controller.tare(w_tare, self._state.q_rad)
         self._operator = self._make_operator(volunteer, task, operator_seed)
         self._t0 = plant.data.time
         self._k = 0
@@ -310,15 +315,13 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _end_of_period(self, out: OperatorOutput, w_sensor: np.ndarray) -> tuple[str, str]:
         """(end, fault) after a period: sim.loop.run_loop's checks, in its order."""
-        plant, limits = self._plant, self.sim.limits
-        if not plant.is_finite():
-            return "fault", "nonfinite_state"
-        if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
-            return "fault", "joint_limit"
-        if np.linalg.norm(w_sensor[:3]) > limits.max_sensor_force_N:
-            return "fault", "excessive_force"
+        fault = plant_fault(self._plant, w_sensor, self.sim.limits)
+        if fault:
+            return "fault", fault
         if out.released:
-            return ("timeout" if out.diag.phase == Phase.TIMEOUT else "released"), ""
+            # as sim.loop.run_loop: letting go at the task's time limit is giving up
+            t_rel_s = (self._k - 1) * self._plant.cfg.period_s
+            return ("timeout" if t_rel_s >= self.task.time_limit_s - 1e-9 else "released"), ""
         if self._k >= self._n_max:
             return "timeout", ""
         return "", ""

@@ -34,10 +34,11 @@ from controller.types import Measurement, StepResult
 from sim.errors import SimConfigError, SimError
 from sim.ft_sensor import FtSensor
 from sim.plant import Plant, PlantState
-from sim.trial import SimConfig, start_configuration
+from sim.cell import P_GOAL_XY_M, P_START_WORLD_M
+from sim.trial import SimConfig, hands_off_tare, start_configuration
 
-P_START_WORLD = (0.10, -0.50, 0.45)  # the known-goal experiment's start and goal (experiments/known_goal.py)
-P_GOAL_WORLD = (0.10, 0.50, 0.45)
+P_START_WORLD = P_START_WORLD_M
+P_GOAL_WORLD = (*P_GOAL_XY_M, P_START_WORLD_M[2])
 GOAL_STEP_M = 0.02
 FORCE_ARROW_M_PER_N = 0.01  # overlay arrows: 20 N drawn 0.2 m long
 V1_ARROW_M = 0.15
@@ -77,13 +78,10 @@ class InteractiveSession:
         q0 = start_configuration(np.asarray(p_start_world, dtype=float))
         self.plant.reset(q0, goal_xy=self._goal[:2], start_xy=np.asarray(p_start_world, dtype=float)[:2])
         self._sensor = FtSensor(self.model, sim.ft_sensor, np.random.default_rng(seed))
-        # Hands off: hold the start and average the sensor, as run_trial does; every technique reuses this tare.
-        samples = []
-        for _ in range(int(round(sim.tare_s / self.plant.cfg.period_s))):
-            self.plant.advance(q0, np.zeros(6), np.zeros(3))
-            samples.append(self._sensor.read(self.data, self.data.time)[0])
+        # Hands off, as run_trial does; every technique reuses this tare.
+        w_tare = hands_off_tare(self.plant, self._sensor, q0, sim.tare_s)
         self._state = self.plant.state()
-        self._tare = (np.mean(samples, axis=0), self._state.q_rad)
+        self._tare = (w_tare, self._state.q_rad)
         self._t0_s = self.data.time
         self._kin = Kinematics()
         self._controllers: dict[str, AdmittanceController] = {}

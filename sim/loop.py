@@ -61,6 +61,17 @@ class Hook(Protocol):
     def after_period(self, rec: PeriodRecord) -> None: ...
 
 
+def plant_fault(plant: Plant, w_sensor: np.ndarray, limits: LoopLimits) -> str:
+    """The fault after a period, or "": diverged physics, a joint at its stop, a force beyond the sensor's range."""
+    if not plant.is_finite():
+        return "nonfinite_state"
+    if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
+        return "joint_limit"
+    if np.linalg.norm(w_sensor[:3]) > limits.max_sensor_force_N:
+        return "excessive_force"
+    return ""
+
+
 def run_loop(
     plant: Plant,
     sensor: FtSensor,
@@ -89,12 +100,9 @@ def run_loop(
         state = plant.advance(step.command.q_ref_rad, step.command.qd_ref_rad_s, out.force_world_N)
         for h in hooks:
             h.after_period(rec)
-        if not plant.is_finite():
-            return LoopOutcome("fault", "nonfinite_state", t + T - t0, k + 1)
-        if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
-            return LoopOutcome("fault", "joint_limit", t + T - t0, k + 1)
-        if np.linalg.norm(w[:3]) > limits.max_sensor_force_N:
-            return LoopOutcome("fault", "excessive_force", t + T - t0, k + 1)
+        fault = plant_fault(plant, w, limits)
+        if fault:
+            return LoopOutcome("fault", fault, t + T - t0, k + 1)
         if out.released:
             # letting go at the task's time limit is giving up, not finishing
             end = "timeout" if t - t0 >= time_limit_s - 1e-9 else "released"

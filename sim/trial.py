@@ -121,6 +121,17 @@ def start_configuration(p_world_grip: np.ndarray) -> np.ndarray:
     return kin.inverse_kinematics(np.asarray(p_world_grip, float), R_WORLD_GRIP_DOWN, kin.home_q_rad)
 
 
+def hands_off_tare(plant: Plant, sensor: FtSensor, q_rad: np.ndarray, tare_s: float) -> np.ndarray:
+    """Hold the robot at q_rad with hands off for tare_s and return the mean sensor reading (6,) to tare with,
+    as an operator pressing "tare" before gripping the handle."""
+    zeros6, zeros3 = np.zeros(6), np.zeros(3)
+    samples = []
+    for _ in range(int(round(tare_s / plant.cfg.period_s))):
+        plant.advance(q_rad, zeros6, zeros3)
+        samples.append(sensor.read(plant.data, plant.data.time)[0])
+    return np.mean(samples, axis=0)
+
+
 def run_trial(spec: TrialSpec, hooks: tuple[Hook, ...] = ()) -> TrialResult:
     """Run one trial: place the robot at the task's start, tare hands-off, then close the loop."""
     from human_model.operator import Operator
@@ -133,16 +144,10 @@ def run_trial(spec: TrialSpec, hooks: tuple[Hook, ...] = ()) -> TrialResult:
     sensor = FtSensor(plant.model, spec.sim.ft_sensor, rng)
     controller = _controller(spec.controller)
 
-    # Hands off: hold the start pose and average the sensor for the tare (as an operator would press "tare").
-    zeros6, zeros3 = np.zeros(6), np.zeros(3)
-    samples = []
-    for _ in range(int(round(spec.sim.tare_s / plant.cfg.period_s))):
-        plant.advance(q0, zeros6, zeros3)
-        w, _ = sensor.read(plant.data, plant.data.time)
-        samples.append(w)
+    w_tare = hands_off_tare(plant, sensor, q0, spec.sim.tare_s)
     state = plant.state()
     controller.reset(state.q_rad, np.asarray(task.p_goal_world, float), plant.data.time)
-    controller.tare(np.mean(samples, axis=0), state.q_rad)
+    controller.tare(w_tare, state.q_rad)
 
     operator = Operator(spec.volunteer, task, spec.seed)
     log = TrajectoryLog()
