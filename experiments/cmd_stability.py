@@ -1,0 +1,234 @@
+"""`vaf stability`: sweep (m, d), arm stiffness and plant delay with a stiff-arm operator; map the stable region.
+
+Writes DIR/stability.csv (one row per point and arm stiffness), DIR/stability.json (recommended m_min,
+d_min with the margin, per-delay results, the thesis's point), DIR/stability_map.png and DIR/summary.md.
+A rerun with the same configuration resumes: only missing points run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import tomli_w
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from controller.config import to_dict
+from experiments.campaign import MAX_WORKERS, default_workers, int_in
+from experiments.ray_backend import BACKENDS, run_sweep
+from experiments.stability import (
+    QUICK,
+    THESIS_D_NS_PER_M,
+    THESIS_M_KG,
+    Recommendation,
+    StabilityConfig,
+    StabilityRow,
+    analyse,
+    criterion_text,
+    jobs,
+    line_points,
+    simulate_point,
+)
+
+HELP = "sweep virtual mass/damping, arm stiffness and plant delay with a stiff-arm operator; recommend m_min, d_min"
+DEFAULT_OUT = Path("results/stability")
+DEFAULT_QUICK_OUT = Path("results/stability_quick")
+CSV_FILE, JSON_FILE, MAP_FILE, SUMMARY_FILE = "stability.csv", "stability.json", "stability_map.png", "summary.md"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help=f"results folder (default {DEFAULT_OUT}, with --quick {DEFAULT_QUICK_OUT}); resumed if it holds the same sweep")
+    parser.add_argument("--quick", action="store_true",
+                        help="a coarse sweep: 6 m x 6 d x 2 arm stiffnesses x delays 3, 6 = 144 trials (a few minutes on 2 cores)")
+    parser.add_argument("--delay-periods", type=int_in(0, 50), nargs="+", metavar="N",
+                        help="plant reference delays to sweep, in 4 ms periods (default 3 6 10; --quick 3 6)")
+    parser.add_argument("--seed", type=int_in(0, 2**63 - 1), metavar="S", help="seed of the volunteer and the trials (default 1)")
+    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W",
+                        help=f"parallel trials (default {default_workers()}: one per core)")
+    parser.add_argument("--backend", choices=BACKENDS, default="local", help="where trials run (default local processes)")
+    parser.add_argument("--address", metavar="ADDR", help="Ray cluster address with --backend ray (default: a local cluster)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("stability", help=HELP, description=HELP)
+    add_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace) -> StabilityConfig:
+    changes: dict = dict(QUICK) if args.quick else {}
+    if args.delay_periods is not None:
+        changes["delay_periods"] = tuple(sorted(set(args.delay_periods)))
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    return dataclasses.replace(StabilityConfig(), **changes)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_from_args(args)
+    out_dir = args.out or (DEFAULT_QUICK_OUT if args.quick else DEFAULT_OUT)
+    workers = args.workers or default_workers()
+    todo = jobs(cfg)
+    print(
+        f"stability sweep: {len(cfg.m_kg)} m x {len(cfg.d_Ns_per_m)} d x {len(cfg.arm_stiffness_N_per_m)} arm stiffnesses x "
+        f"delays {list(cfg.delay_periods)} = {len(todo)} trials of {cfg.duration_s:g} s, {workers} worker(s), "
+        f"backend {args.backend} -> {out_dir}",
+        flush=True,
+    )
+    config_text = tomli_w.dumps(to_dict(cfg))
+    result = run_sweep(todo, simulate_point, StabilityRow, out_dir / CSV_FILE, config_text, workers,
+                       args.backend, args.address, progress=not args.quiet)
+    rec = analyse(cfg, result.rows)
+    rec_2hz = analyse(cfg, [r._replace(stable=r.stable_2hz) for r in result.rows])
+    write_json(cfg, rec, rec_2hz, out_dir / JSON_FILE)
+    plot_map(cfg, result.rows, rec, out_dir / MAP_FILE)
+    (out_dir / SUMMARY_FILE).write_text(render_summary(cfg, rec, rec_2hz), encoding="utf-8")
+    print(f"{result.n_run} trial(s) run, {result.n_resumed} already done; {headline(rec)}; see {out_dir / SUMMARY_FILE}", flush=True)
+    return 0
+
+
+def headline(rec: Recommendation) -> str:
+    if rec.m_min_kg is None:
+        return f"no stable point on the VAF's mass line at delay {rec.delay_periods}"
+    return (f"recommended m_min = {rec.m_min_kg:.3g} kg, d_min = {rec.d_min_Ns_per_m:.3g} N·s/m "
+            f"(margin {rec.margin:g}, delay {rec.delay_periods} periods)")
+
+
+def _per_delay(rec: Recommendation) -> list[dict]:
+    def point(p: tuple[float, float] | None) -> dict | None:
+        return None if p is None else {"m_kg": p[0], "d_Ns_per_m": p[1]}
+
+    return [
+        {
+            "delay_periods": p.delay_periods,
+            "delay_ms": p.delay_periods * 4,
+            "line_critical": point(p.line_critical),
+            "line_critical_below_grid": p.line_below_grid,
+            "critical_d_at_m_10kg_Ns_per_m": p.thesis_m_critical_d_Ns_per_m,
+            "critical_d_at_m_10kg_below_grid": p.thesis_m_below_grid,
+            "thesis_point_stable": p.thesis_stable,
+            "unstable_trials": p.n_unstable,
+        }
+        for p in rec.per_delay
+    ]
+
+
+def write_json(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommendation, path: Path) -> None:
+    data = {
+        "recommended": {"m_min_kg": rec.m_min_kg, "d_min_Ns_per_m": rec.d_min_Ns_per_m, "margin": rec.margin,
+                        "delay_periods": rec.delay_periods, "mass_law": f"m = d / {cfg.bandwidth_rad_s:g} rad/s"},
+        "thesis": {"m_min_kg": THESIS_M_KG, "d_min_Ns_per_m": THESIS_D_NS_PER_M},
+        "per_delay": _per_delay(rec),
+        "with_2hz_band": {"m_min_kg": rec_2hz.m_min_kg, "d_min_Ns_per_m": rec_2hz.d_min_Ns_per_m,
+                          "per_delay": _per_delay(rec_2hz)},
+        "criterion": criterion_text(cfg),
+        "config": to_dict(cfg),
+    }
+    path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+
+
+def plot_map(cfg: StabilityConfig, rows: Sequence[StabilityRow], rec: Recommendation, path: Path) -> Path:
+    """One panel per delay: each (m, d) coloured by the lowest arm stiffness that made it unstable."""
+    stiffness = cfg.arm_stiffness_N_per_m
+    colours = ["tab:red", "tab:orange", "gold", "tab:olive", "tab:cyan", "tab:purple"]
+    n = len(cfg.delay_periods)
+    fig = Figure(figsize=(4.2 * n + 1.5, 4.4), layout="constrained")
+    line_m = [m for m, _ in line_points(cfg)]
+    for i, delay in enumerate(cfg.delay_periods):
+        ax = fig.add_subplot(1, n, i + 1)
+        for m in cfg.m_kg:
+            for d in cfg.d_Ns_per_m:
+                unstable = [r.arm_stiffness_N_per_m for r in rows
+                            if (r.delay_periods, r.m_kg, r.d_Ns_per_m) == (delay, m, d) and not r.stable]
+                if unstable:
+                    c = colours[stiffness.index(min(unstable)) % len(colours)]
+                    ax.scatter(m, d, marker="x", color=c, s=40)
+                else:
+                    ax.scatter(m, d, marker="o", facecolors="none", edgecolors="tab:green", s=40)
+        ax.plot(line_m, [m * cfg.bandwidth_rad_s for m in line_m], "k--", lw=0.8)
+        ax.scatter(THESIS_M_KG, THESIS_D_NS_PER_M, marker="*", color="tab:blue", s=160, zorder=3)
+        if delay == rec.delay_periods and rec.m_min_kg is not None:
+            ax.scatter(rec.m_min_kg, rec.d_min_Ns_per_m, marker="D", color="k", s=50, zorder=3)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("virtual mass m [kg]")
+        ax.set_ylabel("virtual damping d [N·s/m]")
+        ax.set_title(f"delay {delay} periods ({4 * delay} ms)")
+        ax.grid(alpha=0.3, which="both")
+    handles = [Line2D([], [], marker="o", ls="", mfc="none", mec="tab:green", label="stable, every arm stiffness")]
+    handles += [Line2D([], [], marker="x", ls="", color=colours[j % len(colours)], label=f"unstable from K = {k:g} N/m")
+                for j, k in enumerate(stiffness)]
+    handles += [Line2D([], [], ls="--", color="k", label=f"VAF mass law m = d/{cfg.bandwidth_rad_s:g}"),
+                Line2D([], [], marker="*", ls="", color="tab:blue", ms=12, label="thesis m_min, d_min"),
+                Line2D([], [], marker="D", ls="", color="k", label=f"recommended (margin {cfg.margin:g})")]
+    fig.legend(handles=handles, loc="outside right center", fontsize=8)
+    fig.suptitle("stable region of the admittance against a stiff arm")
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommendation) -> str:
+    def fmt(x: float | None, unit: str) -> str:
+        return "—" if x is None else f"{x:.3g} {unit}"
+
+    lines = [
+        "# Minima of the virtual mass and damping for stability",
+        "",
+        f"Sweep: m ∈ {list(cfg.m_kg)} kg, d ∈ {list(cfg.d_Ns_per_m)} N·s/m, co-contracted arm stiffness "
+        f"K ∈ {list(cfg.arm_stiffness_N_per_m)} N/m with damping B = {cfg.arm_damping_ratio_s:g} s · K, plant reference "
+        f"delay ∈ {list(cfg.delay_periods)} periods of 4 ms. Each point: {cfg.duration_s:g} s of back-and-forth "
+        f"({cfg.stroke_amplitude_m:g} m, {cfg.stroke_freq_Hz:g} Hz) with the IAF controller at constant (m, d).",
+        "",
+        f"Criterion: {criterion_text(cfg)}",
+        "",
+        f"**Result: {headline(rec)}.** Thesis (real IRB140, one stiff-armed operator): m_min = {THESIS_M_KG:g} kg, "
+        f"d_min = {THESIS_D_NS_PER_M:g} N·s/m.",
+        "",
+        "| delay | critical point on m = d/" + f"{cfg.bandwidth_rad_s:g}" + " | critical d at m = 10 kg | thesis point (10 kg, 100 N·s/m) | unstable trials |",
+        "|---|---|---|---|---|",
+    ]
+    for p in rec.per_delay:
+        crit = "none stable" if p.line_critical is None else f"{p.line_critical[0]:g} kg, {p.line_critical[1]:g} N·s/m"
+        if p.line_below_grid:
+            crit = f"≤ {crit} (whole line stable)"
+        thesis = {None: "not in grid", True: "stable", False: "UNSTABLE"}[p.thesis_stable]
+        crit_d = fmt(p.thesis_m_critical_d_Ns_per_m, "N·s/m")
+        if p.thesis_m_below_grid:
+            crit_d = f"≤ {crit_d} (every d stable)"
+        lines.append(f"| {p.delay_periods} ({4 * p.delay_periods} ms) | {crit} | {crit_d} | {thesis} | {p.n_unstable} |")
+    nominal = next(p for p in rec.per_delay if p.delay_periods == rec.delay_periods)
+    lines += ["", "## Where the thesis's choice sits", ""]
+    if nominal.line_critical is None:
+        lines.append(f"At the nominal delay ({4 * rec.delay_periods} ms) no point of the mass line is stable.")
+    else:
+        at_least = " at least" if nominal.line_below_grid else ""
+        lines.append(f"At the nominal delay ({4 * rec.delay_periods} ms) the thesis's (10 kg, 100 N·s/m) lies{at_least} "
+                     f"{THESIS_D_NS_PER_M / nominal.line_critical[1]:.3g}x above the critical point of the mass line.")
+    lines.append(
+        "The thesis's procedure (m fixed at 10 kg, d lowered until the robot oscillates) gives here a critical d of "
+        + ", ".join(f"{fmt(p.thesis_m_critical_d_Ns_per_m, 'N·s/m')}{' or less' if p.thesis_m_below_grid else ''} "
+                    f"at {4 * p.delay_periods} ms" for p in rec.per_delay) + "."
+    )
+    if len(rec.per_delay) > 1:
+        lines.append("With the delay, the critical point of the mass line moves: "
+                     + ", ".join(f"{'none stable' if p.line_critical is None else format(p.line_critical[1], 'g') + ' N·s/m'}"
+                                 f" at {4 * p.delay_periods} ms" for p in rec.per_delay) + ".")
+    lines += [
+        "",
+        "## With the general 2 Hz voluntary band",
+        "",
+        f"The same thresholds with the band at 2 Hz (Dimeas & Aspragathos 2016) instead of {cfg.thresholds.band_hz:g} Hz: "
+        f"{headline(rec_2hz)}; unstable trials per delay "
+        + ", ".join(f"{p.n_unstable} at {4 * p.delay_periods} ms" for p in rec_2hz.per_delay)
+        + " (against " + ", ".join(str(p.n_unstable) for p in rec.per_delay) + "). Oscillations whose "
+        "fundamental lies below 2 Hz, which long delays produce, are invisible to the 2 Hz band.",
+    ]
+    lines += ["", f"Figure: {MAP_FILE}. Table: {CSV_FILE} (index = share of force power above the voluntary band). "
+              f"Recommendation and configuration: {JSON_FILE}.", ""]
+    return "\n".join(lines)

@@ -1,0 +1,178 @@
+"""`vaf unknown-goal`: experiment 2, reaching goals the operator cannot see, VAF only, with its control condition.
+
+Writes DIR/unknown_goal.csv (one row per trial), DIR/volunteers.csv (the volunteers' parameters),
+DIR/unknown_goal_error.png (final error per goal index, as thesis fig. 4.14) and DIR/summary.md.
+A rerun with the same configuration resumes: only missing trials run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from controller.config import to_dict
+from experiments.campaign import MAX_WORKERS, default_workers, int_in
+from experiments.ray_backend import BACKENDS, run_sweep
+from experiments.results_io import format_value
+from experiments.unknown_goal import (
+    MAX_GOALS,
+    MAX_VOLUNTEERS,
+    GoalStats,
+    UnknownGoalConfig,
+    UnknownGoalJob,
+    UnknownGoalRow,
+    goal_stats,
+    population_seed,
+    simulate_trial,
+    trial_list,
+    volunteers,
+)
+
+HELP = "experiment 2: VAF with goals the operator cannot see (and a control without haptic steering)"
+DEFAULT_OUT = Path("results/unknown_goal")
+CSV_FILE, VOLUNTEERS_FILE, FIGURE_FILE, SUMMARY_FILE = (
+    "unknown_goal.csv", "volunteers.csv", "unknown_goal_error.png", "summary.md")
+THESIS_MEAN_BOUND_M = {1: 0.10, 3: 0.04}  # thesis fig. 4.14: mean error below these at the first and third goal
+COLOURS = {"haptic": "tab:blue", "no_haptic": "tab:gray"}
+LABELS = {"haptic": "VAF, haptic steering", "no_haptic": "VAF, steering off (control)"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                        help=f"results folder (default {DEFAULT_OUT}); resumed if it holds the same experiment")
+    parser.add_argument("--volunteers", type=int_in(1, MAX_VOLUNTEERS), default=10, metavar="N", help="synthetic volunteers (default 10)")
+    parser.add_argument("--goals", type=int_in(1, MAX_GOALS), default=3, metavar="G", help="unknown goals per volunteer (default 3)")
+    parser.add_argument("--seed", type=int_in(0, 2**63 - 1), default=1, metavar="S", help="seed of volunteers, goals and trials (default 1)")
+    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W",
+                        help=f"parallel trials (default {default_workers()}: one per core)")
+    parser.add_argument("--backend", choices=BACKENDS, default="local", help="where trials run (default local processes)")
+    parser.add_argument("--address", metavar="ADDR", help="Ray cluster address with --backend ray (default: a local cluster)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("unknown-goal", help=HELP, description=HELP)
+    add_arguments(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = UnknownGoalConfig(volunteers=args.volunteers, goals=args.goals, seed=args.seed)
+    workers = args.workers or default_workers()
+    trials = trial_list(cfg)
+    print(
+        f"unknown-goal experiment: {cfg.volunteers} volunteers x {cfg.goals} goals x {len(cfg.conditions)} conditions = "
+        f"{len(trials)} trials of up to {cfg.time_limit_s:g} s, seed {cfg.seed}, {workers} worker(s), "
+        f"backend {args.backend} -> {args.out}",
+        flush=True,
+    )
+    result = run_sweep([UnknownGoalJob(t, cfg) for t in trials], simulate_trial, UnknownGoalRow, args.out / CSV_FILE,
+                       tomli_w.dumps(to_dict(cfg)), workers, args.backend, args.address, progress=not args.quiet)
+    write_volunteers(cfg, args.out / VOLUNTEERS_FILE)
+    stats = goal_stats(result.rows)
+    plot_errors(result.rows, args.out / FIGURE_FILE)
+    (args.out / SUMMARY_FILE).write_text(render_summary(cfg, result.rows, stats), encoding="utf-8")
+    first = [s for s in stats if s.goal_index == 1]
+    print(f"{result.n_run} trial(s) run, {result.n_resumed} already done; mean error at goal 1: "
+          + ", ".join(f"{s.condition} {100 * s.mean_m:.1f} cm" for s in first) + f"; see {args.out / SUMMARY_FILE}", flush=True)
+    return 0
+
+
+def write_volunteers(cfg: UnknownGoalConfig, path: Path) -> None:
+    people = volunteers(cfg.volunteers, population_seed(cfg))
+    names = [f.name for f in dataclasses.fields(people[0])]
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["volunteer", *names])
+        w.writerows([i, *(format_value(getattr(p, n)) for n in names)] for i, p in enumerate(people))
+
+
+def plot_errors(rows: Sequence[UnknownGoalRow], path: Path) -> Path:
+    """Box plot of the final error per goal index, one box per condition (as thesis fig. 4.14)."""
+    goals = sorted({r.goal_index for r in rows})
+    conditions = [c for c in COLOURS if any(r.condition == c for r in rows)]
+    fig = Figure(figsize=(1.6 + 1.4 * len(goals) * len(conditions), 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    width = 0.8 / len(conditions)
+    for j, c in enumerate(conditions):
+        data = [np.array([100 * r.error_m for r in rows if r.condition == c and r.goal_index == g]) for g in goals]
+        pos = [g + (j - (len(conditions) - 1) / 2) * width for g in goals]
+        bp = ax.boxplot(data, positions=pos, widths=0.9 * width, patch_artist=True, showmeans=True)
+        for patch in bp["boxes"]:
+            patch.set_facecolor(COLOURS[c])
+            patch.set_alpha(0.45)
+    for g, bound in THESIS_MEAN_BOUND_M.items():
+        if g in goals:
+            ax.hlines(100 * bound, g - 0.45, g + 0.45, colors="tab:red", linestyles="--")
+    ax.set_xticks(goals, [f"goal {g}" for g in goals])
+    ax.set_ylabel("final horizontal error [cm]")
+    ax.grid(axis="y", alpha=0.3)
+    handles = [Patch(facecolor=COLOURS[c], alpha=0.45, label=LABELS[c]) for c in conditions]
+    handles.append(Patch(facecolor="none", edgecolor="tab:red", ls="--", label="thesis: mean below (goals 1, 3)"))
+    ax.legend(handles=handles, fontsize=8)
+    ax.set_title("unknown goal: final error per goal (as thesis fig. 4.14; triangles = means)")
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats: Sequence[GoalStats]) -> str:
+    lines = [
+        "# Unknown goal (thesis sec. 4.4, fig. 4.14)",
+        "",
+        f"{cfg.volunteers} synthetic volunteers, {cfg.goals} random goals each, one shot of {cfg.time_limit_s:g} s, VAF only, "
+        f"start {cfg.p_start_world_m[:2]} m. Goals: uniform over the area {cfg.goal_radius_range_m[0]:g}-"
+        f"{cfg.goal_radius_range_m[1]:g} m from the column axis, angles {cfg.goal_angle_deg[0]:g}° to "
+        f"{cfg.goal_angle_deg[1]:g}° from +x, {cfg.goal_distance_range_m[0]:g}-{cfg.goal_distance_range_m[1]:g} m from "
+        "the start, reachable with the handle down. The operator sees no goal: it heads where pushing feels easiest "
+        "and lets go when every way feels heavy.",
+        "",
+        "Error = horizontal distance from the grip to the goal line when the operator let go (at the latest at the "
+        "time limit). Control condition: the same volunteers, goals and seeds with the operator's haptic steering "
+        "off (haptic_gain_rad_per_s = 0 and haptic_weight = 0).",
+        "",
+        "| condition | goal | n | mean [cm] | sd [cm] | median [cm] | min-max [cm] | still searching at the limit |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s in stats:
+        lines.append(f"| {LABELS[s.condition]} | {s.goal_index} | {s.n} | {100 * s.mean_m:.1f} | {100 * s.sd_m:.1f} | "
+                     f"{100 * s.median_m:.1f} | {100 * s.min_m:.1f}-{100 * s.max_m:.1f} | {s.timeouts} |")
+    by = {(s.condition, s.goal_index): s for s in stats}
+    lines += ["", "## Beside the thesis", "",
+              "Thesis (10 real volunteers): mean error already under 10 cm at the first goal, under 4 cm at the third, "
+              "with low spread; the thesis attributes the improvement from goal to goal to practice."]
+    for g, bound in THESIS_MEAN_BOUND_M.items():
+        s = by.get(("haptic", g))
+        if s is not None:
+            verdict = "meets" if s.mean_m < bound else "does not meet"
+            lines.append(f"- Goal {g}: our mean {100 * s.mean_m:.1f} cm {verdict} the thesis's < {100 * bound:g} cm.")
+    h = [s for s in stats if s.condition == "haptic"]
+    c = [s for s in stats if s.condition == "no_haptic"]
+    if h and c:
+        mean_h = float(np.mean([s.mean_m for s in h]))
+        mean_c = float(np.mean([s.mean_m for s in c]))
+        lines.append(f"- Haptic guidance: mean error over all goals {100 * mean_h:.1f} cm with steering, "
+                     f"{100 * mean_c:.1f} cm without ({mean_h / mean_c:.2f}x).")
+    for c in cfg.conditions:
+        sel = [r for r in rows if r.condition == c]
+        away = sum(r.error_m > math.dist(cfg.p_start_world_m[:2], (r.goal_x, r.goal_y)) for r in sel)
+        lines.append(f"- {LABELS[c]}: {away} of {len(sel)} trials ended farther from the goal than they started.")
+    lines += [
+        "- Practice: the synthetic operator does not learn from one goal to the next (its parameters are fixed "
+        "per volunteer and each trial starts afresh), so any difference between goal indices here comes from the "
+        "goals' positions and the noise, not from practice. The thesis's first-to-third improvement cannot be "
+        "reproduced by this model.",
+        "",
+        f"Files: {CSV_FILE} (trials), {VOLUNTEERS_FILE} (volunteer parameters), {FIGURE_FILE}, "
+        f"{Path(CSV_FILE).with_suffix('.config.toml')} (configuration).",
+        "",
+    ]
+    return "\n".join(lines)

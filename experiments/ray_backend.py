@@ -1,0 +1,226 @@
+"""Where a sweep's trials run: worker processes on this machine or a Ray cluster; and the resumable sweep table.
+
+An executor has the shape of the campaign runner's local pool (`experiments.campaign._run_pool`):
+
+    executor(trial_fn, jobs, workers, finished) -> None
+
+It runs `trial_fn(job)` for every job and calls `finished(result)` in the calling process, in completion
+order. `executor("local")` is the campaign runner's process pool; `executor("ray", address)` runs every job
+as a Ray task (one CPU each) on a local cluster of `workers` CPUs (`address=None`) or on the cluster at
+`address` ("auto", "ray://host:10001", ...). A trial's result depends only on its job, so both give the
+same results for the same seeds.
+
+`run_sweep` runs a keyed list of jobs on either backend and appends each finished row to a CSV file at
+once (the campaign's `results_io.AppendOnlyCsv`: whole, fsynced rows); rerun with the same configuration, it runs only the keys missing from
+the file, and at the end rewrites the file in job order.
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+import io
+import os
+import typing
+from collections.abc import Callable, Hashable, Iterator, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol, TypeVar
+
+from tqdm import tqdm
+
+from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
+from experiments.results_io import AppendOnlyCsv, format_value
+
+BACKENDS = ("local", "ray")
+REPO_ROOT = Path(__file__).resolve().parent.parent
+# Shipped to a remote cluster's workers with the code (Ray also honours .gitignore).
+_RAY_EXCLUDES = [".venv", ".git", "results", "__pycache__", "*.egg-info", ".pytest_cache", ".hypothesis", "*.rrd"]
+
+
+class Keyed(Protocol):
+    """A job or a row of a sweep: a NamedTuple with a `key` property."""
+
+    @property
+    def key(self) -> Hashable: ...
+
+    def __iter__(self) -> Iterator[Any]: ...
+
+
+J = TypeVar("J")
+R = TypeVar("R")
+K = TypeVar("K", bound=Keyed)
+Executor = Callable[[Callable[[Any], Any], list[Any], int, Callable[[Any], None]], None]
+
+
+def executor(backend: str, address: str | None = None) -> Executor:
+    """The executor of a backend: "local" (worker processes) or "ray" (tasks on a Ray cluster)."""
+    if backend == "local":
+        if address is not None:
+            raise ExperimentConfigError(f"address={address!r} needs backend 'ray' (--backend ray)")
+        return run_local
+    if backend == "ray":
+        return functools.partial(run_on_ray, address=address)
+    raise ExperimentConfigError(f"backend={backend!r} is not valid; choose one of {', '.join(map(repr, BACKENDS))}")
+
+
+def run_local(trial_fn: Callable[[J], R], jobs: list[J], workers: int, finished: Callable[[R], None]) -> None:
+    """In this process (one worker) or on the campaign runner's 'spawn' process pool."""
+    from experiments.campaign import _run_pool
+
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            finished(trial_fn(job))
+    else:
+        _run_pool(trial_fn, jobs, workers, finished)
+
+
+def run_on_ray(
+    trial_fn: Callable[[J], R],
+    jobs: list[J],
+    workers: int,
+    finished: Callable[[R], None],
+    address: str | None = None,
+) -> None:
+    """Every job as a Ray task (num_cpus=1); results handed to `finished` as they complete.
+
+    Uses the Ray session already initialised in this process if there is one. Otherwise it starts a
+    local cluster of `workers` CPUs (address None) or connects to `address`, shipping this source tree
+    to the cluster's workers (runtime_env working_dir), and shuts the session down at the end.
+    `trial_fn` must be a module-level function (Ray pickles it by reference).
+    """
+    try:
+        import ray
+    except ModuleNotFoundError:
+        raise ExperimentConfigError(
+            "backend 'ray' needs the ray package: pip install 'vaf-testbed[ray]' (ray==2.60.0)"
+        ) from None
+    started = not ray.is_initialized()
+    if started:
+        if address is None:
+            ray.init(num_cpus=workers, include_dashboard=False)
+        else:
+            ray.init(address=address, runtime_env={"working_dir": str(REPO_ROOT), "excludes": _RAY_EXCLUDES})
+    pending: list[Any] = []
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(trial_fn)
+        pending = [task.remote(job) for job in jobs]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            finished(ray.get(done[0]))  # a failed trial raises here; the finished ones are already saved
+    finally:
+        for ref in pending:
+            ray.cancel(ref)
+        if started:
+            ray.shutdown()
+
+
+# --- the resumable sweep table -------------------------------------------------------------------
+
+
+class SweepRun(NamedTuple):
+    rows: tuple[Any, ...]  # one per job, in job order
+    n_resumed: int  # rows found already in the file
+    n_run: int  # jobs run by this call
+
+
+def run_sweep(
+    jobs: Sequence[Keyed],
+    trial_fn: Callable[[Any], K],
+    row_type: type[K],
+    csv_path: Path,
+    config_text: str,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+) -> SweepRun:
+    """Run the jobs whose key is not yet a row of csv_path; each row is appended as it finishes.
+
+    Jobs and rows are NamedTuples with a `key` property; a row's fields are int, float, bool or str.
+    `config_text` (what determines the results) is kept next to the table as <table>.config.toml; a
+    folder holding a different configuration is not resumed.
+    """
+    run = executor(backend, address)
+    csv_path = Path(csv_path)
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    config_path = csv_path.with_suffix(".config.toml")
+    if config_path.exists() and config_path.read_text(encoding="utf-8") != config_text:
+        raise ResumeError(f"{csv_path.parent} holds a {csv_path.name} of a different configuration "
+                          f"({config_path.name}); choose another --out")
+    if csv_path.exists() and not config_path.exists():
+        raise ResumeError(f"{csv_path} exists without its {config_path.name}: choose another --out")
+    _write_text_atomic(config_path, config_text)
+
+    keys = [job.key for job in jobs]
+    planned = set(keys)
+    done = {row.key: row for row in read_rows(csv_path, row_type) if row.key in planned}
+    pending = [job for job in jobs if job.key not in done]
+    n_resumed = len(done)
+    header = _fields(row_type)
+    _write_rows(csv_path, header, [done[k] for k in keys if k in done])
+    table = AppendOnlyCsv(csv_path, header)
+    bar = tqdm(total=len(jobs), initial=n_resumed, unit="trial", disable=not progress, dynamic_ncols=True)
+
+    def finished(row: K) -> None:
+        table.append([format_value(v) for v in row])
+        done[row.key] = row
+        bar.update(1)
+
+    try:
+        run(trial_fn, pending, workers, finished)
+    finally:
+        bar.close()
+        table.close()
+    rows = tuple(done[k] for k in keys)
+    _write_rows(csv_path, header, rows)
+    return SweepRun(rows, n_resumed, len(pending))
+
+
+def read_rows(csv_path: Path, row_type: type[K]) -> list[K]:
+    """The whole rows of a sweep table (a partial last line, from a crash, is dropped)."""
+    if not csv_path.exists():
+        return []
+    text = csv_path.read_text(encoding="utf-8")
+    text = text[: text.rfind("\n") + 1]
+    records = list(csv.reader(io.StringIO(text)))
+    if not records:
+        return []
+    header = _fields(row_type)
+    if tuple(records[0]) != header:
+        raise ResultsFormatError(f"{csv_path}: header {records[0]} is not {list(header)}")
+    hints = typing.get_type_hints(row_type)
+    parsers = [_PARSERS[hints[name]] for name in header]
+    try:
+        return [row_type(*(p(c) for p, c in zip(parsers, cells))) for cells in records[1:]]
+    except (ValueError, TypeError) as exc:
+        raise ResultsFormatError(f"{csv_path}: malformed row: {exc}") from None
+
+
+def _fields(row_type: type) -> tuple[str, ...]:
+    return tuple(row_type._fields)  # a NamedTuple's field names, in order
+
+
+def _parse_bool(text: str) -> bool:
+    if text not in ("true", "false"):
+        raise ValueError(f"{text!r} is not true/false")
+    return text == "true"
+
+
+_PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: float, bool: _parse_bool, str: str}
+
+
+def _write_rows(csv_path: Path, header: tuple[str, ...], rows: Sequence[Any]) -> None:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([format_value(v) for v in row] for row in rows)
+    _write_text_atomic(csv_path, buf.getvalue())
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)

@@ -1,0 +1,346 @@
+"""Tuning the minima of the virtual mass and damping for stability (thesis sec. 4.2; EXPERIMENTS.md §4).
+
+The thesis fixed m_min = 10 kg from the literature, then lowered d with m at that minimum while an
+operator moved the robot with a very stiff arm, until the robot oscillated: d_min = 100 N·s/m. Here every
+point of a grid (plant delay) x (m) x (d) x (operator arm stiffness K) is one short stiff-arm trial on the
+simulated plant (servo, reference delay, FT-sensor sampling and the controller's force filter included):
+the constant-parameter controller (the IAF preset with (m, d) replaced) and the operator in "stiff_arm"
+mode, moving the handle back and forth along x (0.05 m at 0.4 Hz: a peak intended speed of 0.13 m/s, half
+the controller's 0.25 m/s speed cap, so the cap does not shape the interaction) with a co-contracted arm of
+stiffness K and damping B = arm_damping_ratio_s · K (default 0.03 s, the least damped arm of the
+population: the worst case). Every point uses the same volunteer and the same trial seed (common random
+numbers), so points differ only by their parameters.
+
+A point is unstable when, after `settle_s`, the measured force oscillates (`experiments.oscillation`:
+share of force power above the band >= 0.3, RMS above the band >= 1 N, envelope growth >= 0.25), or the
+controller made a safety stop (force limit), or the loop faulted. The band is this task's voluntary band,
+1 Hz (2.5x the 0.4 Hz stroke), not the 2 Hz that bounds voluntary motion in general (Dimeas & Aspragathos
+2016): with 40 ms of delay the plant oscillates at 1.5-2 Hz (e.g. m = 10 kg, d = 10 N·s/m, K = 4000 N/m:
+±50 N at ~1.7 Hz), which a 2 Hz edge cannot see. Each row also carries the 2 Hz index and verdict, so the
+literature criterion's map can be compared. (m, d) is stable at a delay when stable for every arm
+stiffness swept.
+
+Recommendation, at the nominal delay (the plant's default, 3 periods = 12 ms, if swept; else the smallest
+swept): on the VAF's mass law m = d / bandwidth (10 rad/s: the thesis's m = d/10), the critical point is
+the lowest grid point of that line above which every line point is stable; the recommended minima are
+`margin` times it (default 2: a gain margin of 6 dB on the admittance). The thesis's own procedure is
+reported too: with m fixed at 10 kg, the lowest d above which every d is stable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from experiments.errors import ExperimentConfigError
+from experiments.oscillation import VOLUNTARY_BAND_HZ, OscillationIndex, OscillationThresholds, oscillation_index
+
+THESIS_M_KG, THESIS_D_NS_PER_M = 10.0, 100.0  # thesis sec. 4.2
+FULL_M_KG = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 40.0)
+FULL_D_NS_PER_M = (10.0, 15.0, 20.0, 30.0, 50.0, 70.0, 100.0, 150.0, 200.0, 300.0, 400.0)
+FULL_ARM_STIFFNESS_N_PER_M = (1000.0, 2000.0, 4000.0, 8000.0)
+FULL_DELAY_PERIODS = (3, 6, 10)
+QUICK = {
+    "m_kg": (1.0, 2.0, 5.0, 10.0, 20.0, 40.0),
+    "d_Ns_per_m": (10.0, 20.0, 50.0, 100.0, 200.0, 400.0),
+    "arm_stiffness_N_per_m": (1000.0, 4000.0),
+    "delay_periods": (3, 6),
+}
+NOMINAL_DELAY_PERIODS = 3  # sim.plant.PlantConfig's default (12 ms)
+TASK_BAND_HZ = 1.0  # voluntary band of the 0.4 Hz stroke (see the module docstring) [Hz]
+_POPULATION_STREAM = 2
+_TRIAL_STREAM = 4
+
+
+@dataclass(frozen=True)
+class StabilityConfig:
+    """The sweep's grid, the stiff-arm task and the classification (defaults: the full run)."""
+
+    m_kg: tuple[float, ...] = FULL_M_KG
+    d_Ns_per_m: tuple[float, ...] = FULL_D_NS_PER_M
+    arm_stiffness_N_per_m: tuple[float, ...] = FULL_ARM_STIFFNESS_N_PER_M  # co-contracted arm [N/m]
+    delay_periods: tuple[int, ...] = FULL_DELAY_PERIODS  # plant reference delay [4 ms periods]
+    arm_damping_ratio_s: float = 0.03  # B = ratio·K; population range 0.03-0.07 s (human_model/params.py)
+    duration_s: float = 5.0  # stiff-arm interaction per point [s]
+    settle_s: float = 1.0  # the oscillation index looks at the force after this [s]
+    p_start_world_m: tuple[float, float, float] = (0.50, 0.0, 0.45)  # the home grip position
+    stroke_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    stroke_amplitude_m: float = 0.05  # half-stroke [m]
+    stroke_freq_Hz: float = 0.4
+    bandwidth_rad_s: float = 10.0  # the VAF's mass law m = d / bandwidth (VafConfig.bandwidth_rad_s)
+    margin: float = 2.0  # recommended minima = margin x the critical point
+    seed: int = 1
+    thresholds: OscillationThresholds = field(default_factory=lambda: OscillationThresholds(band_hz=TASK_BAND_HZ))
+
+    def __post_init__(self) -> None:
+        for name in ("m_kg", "d_Ns_per_m", "arm_stiffness_N_per_m"):
+            values = getattr(self, name)
+            if not values or any(not (math.isfinite(v) and v > 0) for v in values):
+                raise ExperimentConfigError(f"{name}={values!r} must be a non-empty list of finite numbers > 0")
+            if list(values) != sorted(set(values)):
+                raise ExperimentConfigError(f"{name}={values!r} must be increasing, without repeats")
+        if max(self.arm_stiffness_N_per_m) > 10000.0:
+            raise ExperimentConfigError(f"arm_stiffness_N_per_m={self.arm_stiffness_N_per_m!r} must be <= 10000 N/m")
+        if not self.delay_periods or list(self.delay_periods) != sorted(set(self.delay_periods)) or any(
+            isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 50 for n in self.delay_periods
+        ):
+            raise ExperimentConfigError(
+                f"delay_periods={self.delay_periods!r} must be increasing integers in [0, 50], without repeats"
+            )
+        if not 0.0 <= self.arm_damping_ratio_s <= 0.1:
+            raise ExperimentConfigError(f"arm_damping_ratio_s={self.arm_damping_ratio_s!r} must be in [0, 0.1] s")
+        if not (math.isfinite(self.duration_s) and 2.0 <= self.duration_s <= 60.0):
+            raise ExperimentConfigError(f"duration_s={self.duration_s!r} must be in [2, 60] s")
+        window_s = 3.0 / min(self.thresholds.band_hz, VOLUNTARY_BAND_HZ)  # three periods of the band edge
+        if not (math.isfinite(self.settle_s) and 0.0 <= self.settle_s <= self.duration_s - window_s):
+            raise ExperimentConfigError(
+                f"settle_s={self.settle_s!r} must be in [0, duration_s - {window_s:g}] s (duration_s={self.duration_s!r})"
+            )
+        for name in ("bandwidth_rad_s", "stroke_freq_Hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ExperimentConfigError(f"{name}={value!r} must be a finite number > 0")
+        if not 0.0 < self.stroke_amplitude_m <= 0.3:
+            raise ExperimentConfigError(f"stroke_amplitude_m={self.stroke_amplitude_m!r} must be in (0, 0.3] m")
+        if not (math.isfinite(self.margin) and self.margin >= 1.0):
+            raise ExperimentConfigError(f"margin={self.margin!r} must be a finite number >= 1")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
+            raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
+        if len(line_points(self)) < 2:
+            raise ExperimentConfigError(
+                f"the m and d grids must share at least 2 points on the line m = d / {self.bandwidth_rad_s:g} rad/s"
+            )
+
+    @property
+    def nominal_delay_periods(self) -> int:
+        """The delay the recommendation is made at."""
+        return NOMINAL_DELAY_PERIODS if NOMINAL_DELAY_PERIODS in self.delay_periods else self.delay_periods[0]
+
+
+def line_points(cfg: StabilityConfig) -> tuple[tuple[float, float], ...]:
+    """The grid's (m, d) pairs on the VAF's mass law m = d / bandwidth, by increasing d."""
+    return tuple(
+        (m, d) for d in cfg.d_Ns_per_m for m in cfg.m_kg if math.isclose(m * cfg.bandwidth_rad_s, d, rel_tol=1e-9)
+    )
+
+
+class StabilityJob(NamedTuple):
+    """One point of the sweep (what a worker needs)."""
+
+    delay_periods: int
+    m_kg: float
+    d_Ns_per_m: float
+    arm_stiffness_N_per_m: float
+    config: StabilityConfig
+
+    @property
+    def key(self) -> tuple[int, float, float, float]:
+        return (self.delay_periods, self.m_kg, self.d_Ns_per_m, self.arm_stiffness_N_per_m)
+
+
+class StabilityRow(NamedTuple):
+    """One line of stability.csv."""
+
+    delay_periods: int
+    m_kg: float
+    d_Ns_per_m: float
+    arm_stiffness_N_per_m: float
+    arm_damping_Ns_per_m: float
+    stable: bool
+    index: float  # share of the force power above the task's band (OscillationIndex.hf_share)
+    hf_rms_N: float
+    growth: float
+    index_2hz: float  # the same share above 2 Hz (the general voluntary band)
+    stable_2hz: bool  # the verdict with the 2 Hz band
+    safety_stop: bool  # the controller held (force limit) after settle_s
+    end: str  # "released" | "timeout" | "fault"
+    fault: str
+    seed: int
+
+    @property
+    def key(self) -> tuple[int, float, float, float]:
+        return (self.delay_periods, self.m_kg, self.d_Ns_per_m, self.arm_stiffness_N_per_m)
+
+
+def jobs(cfg: StabilityConfig) -> tuple[StabilityJob, ...]:
+    return tuple(
+        StabilityJob(n, m, d, k, cfg)
+        for n in cfg.delay_periods
+        for m in cfg.m_kg
+        for d in cfg.d_Ns_per_m
+        for k in cfg.arm_stiffness_N_per_m
+    )
+
+
+def trial_seed(cfg: StabilityConfig) -> int:
+    """The one trial seed of every point (common random numbers)."""
+    ss = np.random.SeedSequence([cfg.seed, _TRIAL_STREAM, zlib.crc32(b"stability")])
+    return int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+@functools.lru_cache(maxsize=4)
+def _volunteer(seed: int) -> Any:
+    from human_model.population import Population
+
+    pop_seed = int(np.random.SeedSequence([seed, _POPULATION_STREAM]).generate_state(1, dtype=np.uint32)[0])
+    return Population(1, pop_seed).volunteers[0]
+
+
+def stiff_volunteer(cfg: StabilityConfig, arm_stiffness_N_per_m: float) -> Any:
+    """The sweep's volunteer with a co-contracted arm of stiffness K and damping ratio·K."""
+    k = arm_stiffness_N_per_m
+    return dataclasses.replace(
+        _volunteer(cfg.seed),
+        arm_stiffness_N_per_m=k,
+        cocontraction_stiffness_N_per_m=k,
+        arm_damping_Ns_per_m=cfg.arm_damping_ratio_s * k,
+    )
+
+
+def constant_controller(m_kg: float, d_Ns_per_m: float) -> Any:
+    """The IAF preset's controller with the constant admittance (m, d) in the horizontal plane."""
+    from controller.config import ControllerConfig
+
+    base = ControllerConfig.preset("IAF-L")
+    return dataclasses.replace(base, admittance=dataclasses.replace(base.admittance, m_kg=m_kg, d_Ns_per_m=d_Ns_per_m))
+
+
+def simulate_point(job: StabilityJob) -> StabilityRow:
+    """One stiff-arm trial and its classification."""
+    from human_model.task import Task
+    from sim.plant import PlantConfig
+    from sim.trial import SimConfig, TrialSpec, run_trial
+
+    cfg = job.config
+    task = Task(
+        p_start_world=cfg.p_start_world_m,
+        p_goal_world=cfg.p_start_world_m,
+        time_limit_s=cfg.duration_s,
+        mode="stiff_arm",
+        stiff_arm_amplitude_m=cfg.stroke_amplitude_m,
+        stiff_arm_freq_Hz=cfg.stroke_freq_Hz,
+        stiff_arm_axis=cfg.stroke_axis,
+    )
+    volunteer = stiff_volunteer(cfg, job.arm_stiffness_N_per_m)
+    seed = trial_seed(cfg)
+    sim = SimConfig(plant=PlantConfig(delay_periods=job.delay_periods))
+    res = run_trial(TrialSpec(constant_controller(job.m_kg, job.d_Ns_per_m), volunteer, task, seed, sim))
+    log, outcome = res.log, res.outcome
+    window = log.t_s >= cfg.settle_s
+    dt_s = sim.plant.period_s
+    safety_stop = bool(np.any(log.holding[window]))
+    broke = outcome.end == "fault" or safety_stop
+    if outcome.end == "fault":  # the loop stopped early: nothing to analyse, and unstable anyway
+        idx = idx_2hz = OscillationIndex(math.nan, math.nan, math.nan, False)
+    else:
+        idx = oscillation_index(log.f_meas[window], dt_s, cfg.thresholds)
+        idx_2hz = oscillation_index(log.f_meas[window], dt_s, dataclasses.replace(cfg.thresholds, band_hz=VOLUNTARY_BAND_HZ))
+    return StabilityRow(
+        job.delay_periods,
+        job.m_kg,
+        job.d_Ns_per_m,
+        job.arm_stiffness_N_per_m,
+        cfg.arm_damping_ratio_s * job.arm_stiffness_N_per_m,
+        not (idx.oscillating or broke),
+        idx.hf_share,
+        idx.hf_rms_N,
+        idx.growth,
+        idx_2hz.hf_share,
+        not (idx_2hz.oscillating or broke),
+        safety_stop,
+        outcome.end,
+        outcome.fault,
+        seed,
+    )
+
+
+# --- the stable region and the recommendation ---------------------------------------------------
+
+
+class DelayResult(NamedTuple):
+    """The stable region at one plant delay."""
+
+    delay_periods: int
+    line_critical: tuple[float, float] | None  # (m, d) on m = d/bandwidth; None: the whole line is unstable
+    line_below_grid: bool  # every line point is stable: the true critical point lies below the grid
+    thesis_m_critical_d_Ns_per_m: float | None  # thesis procedure at m = 10 kg (None: not in the grid, or never stable)
+    thesis_m_below_grid: bool  # every d at m = 10 kg is stable: the true critical d lies below the grid
+    thesis_stable: bool | None  # (10 kg, 100 N·s/m), None if not in the grid
+    n_unstable: int  # unstable rows (points x arm stiffnesses)
+
+
+class Recommendation(NamedTuple):
+    delay_periods: int  # the nominal delay it is made at
+    margin: float
+    m_min_kg: float | None  # None: no stable point on the line
+    d_min_Ns_per_m: float | None
+    per_delay: tuple[DelayResult, ...]
+
+
+def stable_points(rows: Sequence[StabilityRow], delay_periods: int) -> dict[tuple[float, float], bool]:
+    """(m, d) -> stable for every arm stiffness swept, at one delay."""
+    out: dict[tuple[float, float], bool] = {}
+    for r in rows:
+        if r.delay_periods == delay_periods:
+            out[(r.m_kg, r.d_Ns_per_m)] = out.get((r.m_kg, r.d_Ns_per_m), True) and r.stable
+    return out
+
+
+def lowest_stable_run(points: Sequence[tuple[float, float]], stable: dict[tuple[float, float], bool]) -> int | None:
+    """Index of the first of `points` (ordered by increasing d) from which all are stable; None if the last is not."""
+    first = None
+    for i in range(len(points) - 1, -1, -1):
+        if not stable[points[i]]:
+            break
+        first = i
+    return first
+
+
+def analyse(cfg: StabilityConfig, rows: Sequence[StabilityRow]) -> Recommendation:
+    """The stable region per delay and the recommended minima at the nominal delay."""
+    line = line_points(cfg)
+    column = [(THESIS_M_KG, d) for d in cfg.d_Ns_per_m] if THESIS_M_KG in cfg.m_kg else []
+    per_delay = []
+    for n in cfg.delay_periods:
+        stable = stable_points(rows, n)
+        i = lowest_stable_run(line, stable)
+        j = lowest_stable_run(column, stable) if column else None
+        per_delay.append(
+            DelayResult(
+                n,
+                None if i is None else line[i],
+                i == 0,
+                None if j is None else column[j][1],
+                j == 0,
+                stable.get((THESIS_M_KG, THESIS_D_NS_PER_M)),
+                sum(not r.stable for r in rows if r.delay_periods == n),
+            )
+        )
+    nominal = next(p for p in per_delay if p.delay_periods == cfg.nominal_delay_periods)
+    if nominal.line_critical is None:
+        m_min = d_min = None
+    else:
+        m_min, d_min = (cfg.margin * x for x in nominal.line_critical)
+    return Recommendation(cfg.nominal_delay_periods, cfg.margin, m_min, d_min, tuple(per_delay))
+
+
+CRITERION = (
+    "unstable = after settle_s the measured force (the controller's filtered force in the world frame, 3 axes) has "
+    "hf_share >= {share:g} (power above {band:g} Hz / total, detrended, Hann window) AND hf_rms >= {rms:g} N "
+    "(4th-order Butterworth high-pass at {band:g} Hz) AND envelope growth >= {growth:g} (RMS of the high band "
+    "over the last third / first third); or the controller made a safety stop; or the loop faulted. "
+    "(m, d) is stable at a delay when stable for every arm stiffness swept. The columns index_2hz and stable_2hz "
+    "apply the same thresholds with the band at 2 Hz."
+)
+
+
+def criterion_text(cfg: StabilityConfig) -> str:
+    t = cfg.thresholds
+    return CRITERION.format(share=t.share_min, band=t.band_hz, rms=t.rms_min_N, growth=t.growth_min)

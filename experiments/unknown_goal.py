@@ -1,0 +1,266 @@
+"""Experiment 2 (thesis sec. 4.4): reach a goal the operator cannot see, guided only by what the VAF makes them feel.
+
+VAF only. Each volunteer gets `goals` random goals, one shot of `time_limit_s` each, from the known-goal
+experiment's start. A goal is a horizontal position drawn uniformly over an area: the annulus of radii
+`goal_radius_range_m` around the robot's column, in front of and beside the robot (angles
+`goal_angle_deg` from +x), `goal_distance_range_m` away from the start, and reachable with the handle
+pointing down (inverse kinematics). The operator is in unknown-goal mode: no visual plan, it heads where
+pushing feels easiest and stops when every way feels heavy (human_model, layer 4).
+
+Control condition, same volunteers, goals and seeds: the haptic steering switched off
+(`haptic_gain_rad_per_s = 0`, which drives the unknown-goal heading, and `haptic_weight = 0`, its reach-mode
+counterpart): the operator keeps the initial heading and stops on the same felt-resistance rule, so any
+difference is the VAF's haptic guidance.
+
+Trial seeds depend only on (campaign seed, volunteer, goal index), never on the condition or on which
+worker runs the trial.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from experiments.errors import ExperimentConfigError
+
+CONDITIONS = ("haptic", "no_haptic")
+MAX_VOLUNTEERS = 1000
+MAX_GOALS = 20
+_POPULATION_STREAM = 2
+_GOAL_STREAM = 5
+_TRIAL_STREAM = 6
+_MAX_DRAWS = 10_000  # rejection sampling of a goal gives up after this many draws
+
+
+@dataclass(frozen=True)
+class UnknownGoalConfig:
+    """Counts, seed and geometry of the unknown-goal experiment (defaults: the thesis's 10 x 3, 40 s)."""
+
+    volunteers: int = 10
+    goals: int = 3
+    seed: int = 1
+    conditions: tuple[str, ...] = CONDITIONS
+    p_start_world_m: tuple[float, float, float] = (0.10, -0.50, 0.45)  # the known-goal start [m]
+    keepout_center_xy_m: tuple[float, float] = (0.0, 0.0)  # the robot's column
+    keepout_radius_m: float = 0.25
+    goal_radius_range_m: tuple[float, float] = (0.35, 0.65)  # from the column axis [m]
+    goal_angle_deg: tuple[float, float] = (-120.0, 120.0)  # from +x: in front of and beside the robot [deg]
+    goal_distance_range_m: tuple[float, float] = (0.20, 0.70)  # from the start [m]
+    time_limit_s: float = 40.0  # one shot per goal
+
+    def __post_init__(self) -> None:
+        for name, hi in (("volunteers", MAX_VOLUNTEERS), ("goals", MAX_GOALS)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
+                raise ExperimentConfigError(f"{name}={value!r} must be an integer in [1, {hi}]")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
+            raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
+        if not self.conditions or len(set(self.conditions)) != len(self.conditions) or not set(self.conditions) <= set(CONDITIONS):
+            raise ExperimentConfigError(f"conditions={self.conditions!r} must be a non-empty subset of {CONDITIONS}")
+        for name, n in (("p_start_world_m", 3), ("keepout_center_xy_m", 2)):
+            value = getattr(self, name)
+            if len(value) != n or not all(math.isfinite(x) for x in value):
+                raise ExperimentConfigError(f"{name}={value!r} must hold {n} finite numbers [m]")
+        for name in ("goal_radius_range_m", "goal_angle_deg", "goal_distance_range_m"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ExperimentConfigError(f"{name}=({lo!r}, {hi!r}) must be two finite numbers, low < high")
+        if not self.goal_radius_range_m[0] > self.keepout_radius_m >= 0:
+            raise ExperimentConfigError(
+                f"goal_radius_range_m starts at {self.goal_radius_range_m[0]!r}: it must lie outside the keep-out "
+                f"radius {self.keepout_radius_m!r} m"
+            )
+        if self.goal_distance_range_m[0] <= 0:
+            raise ExperimentConfigError(f"goal_distance_range_m={self.goal_distance_range_m!r} must start above 0 m")
+        if not (math.isfinite(self.time_limit_s) and 1.0 <= self.time_limit_s <= 600.0):
+            raise ExperimentConfigError(f"time_limit_s={self.time_limit_s!r} must be in [1, 600] s")
+
+
+class UnknownGoalTrial(NamedTuple):
+    volunteer: int  # index into the population
+    goal_index: int  # 1 = the volunteer's first goal
+    condition: str  # "haptic" | "no_haptic"
+    goal_xy_m: tuple[float, float]
+    seed: int
+
+    @property
+    def key(self) -> tuple[int, int, str]:
+        return (self.volunteer, self.goal_index, self.condition)
+
+
+class UnknownGoalJob(NamedTuple):
+    trial: UnknownGoalTrial
+    config: UnknownGoalConfig
+
+    @property
+    def key(self) -> tuple[int, int, str]:
+        return self.trial.key
+
+
+class UnknownGoalRow(NamedTuple):
+    """One line of unknown_goal.csv."""
+
+    volunteer: int
+    goal_index: int  # 1 = first goal
+    condition: str
+    goal_x: float  # [m]
+    goal_y: float  # [m]
+    error_m: float  # horizontal distance from the grip to the goal line when the operator let go [m]
+    time_s: float  # when the operator let go (the time limit if it never felt arrived) [s]
+    final_x: float  # grip position at the end [m]
+    final_y: float
+    end: str  # "released" (felt arrived) | "timeout" (still searching at the time limit) | "fault"
+    fault: str
+    seed: int
+
+    @property
+    def key(self) -> tuple[int, int, str]:
+        return (self.volunteer, self.goal_index, self.condition)
+
+
+def population_seed(cfg: UnknownGoalConfig) -> int:
+    return int(np.random.SeedSequence([cfg.seed, _POPULATION_STREAM]).generate_state(1, dtype=np.uint32)[0])
+
+
+def trial_seed(campaign_seed: int, volunteer: int, goal_index: int) -> int:
+    """Seed of a trial, from (seed, volunteer, goal) only: both conditions share it."""
+    ss = np.random.SeedSequence([campaign_seed, _TRIAL_STREAM, volunteer, goal_index])
+    return int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def reachable(p_world: tuple[float, float, float]) -> bool:
+    """Can the grip be placed there with the handle pointing down?"""
+    from controller.kinematics import KinematicsError
+    from sim.trial import start_configuration
+
+    try:
+        start_configuration(np.asarray(p_world, float))
+    except KinematicsError:
+        return False
+    return True
+
+
+def draw_goals(cfg: UnknownGoalConfig, volunteer: int) -> tuple[tuple[float, float], ...]:
+    """The volunteer's goals (horizontal positions), uniform over the allowed area, by rejection."""
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _GOAL_STREAM, volunteer]))
+    (cx, cy), start = cfg.keepout_center_xy_m, cfg.p_start_world_m
+    r_lo, r_hi = cfg.goal_radius_range_m
+    a_lo, a_hi = (math.radians(a) for a in cfg.goal_angle_deg)
+    d_lo, d_hi = cfg.goal_distance_range_m
+    goals: list[tuple[float, float]] = []
+    for _ in range(_MAX_DRAWS):
+        u_r, u_a = rng.random(2).tolist()
+        r = math.sqrt(r_lo**2 + u_r * (r_hi**2 - r_lo**2))  # uniform over the annulus' area
+        a = a_lo + u_a * (a_hi - a_lo)
+        g = (cx + r * math.cos(a), cy + r * math.sin(a))
+        if d_lo <= math.dist(g, start[:2]) <= d_hi and reachable((g[0], g[1], start[2])):
+            goals.append(g)
+            if len(goals) == cfg.goals:
+                return tuple(goals)
+    raise ExperimentConfigError(
+        f"found only {len(goals)} of {cfg.goals} goals in {_MAX_DRAWS} draws: widen goal_radius_range_m, "
+        f"goal_angle_deg or goal_distance_range_m"
+    )
+
+
+def trial_list(cfg: UnknownGoalConfig) -> tuple[UnknownGoalTrial, ...]:
+    """Volunteer by volunteer, goal by goal, every condition of a goal in a row."""
+    return tuple(
+        UnknownGoalTrial(v, i + 1, c, goal, trial_seed(cfg.seed, v, i + 1))
+        for v in range(cfg.volunteers)
+        for i, goal in enumerate(draw_goals(cfg, v))
+        for c in cfg.conditions
+    )
+
+
+@functools.lru_cache(maxsize=4)
+def volunteers(n: int, seed: int) -> tuple[Any, ...]:
+    from human_model.population import Population
+
+    return tuple(Population(n, seed).volunteers)
+
+
+def volunteer_for(cfg: UnknownGoalConfig, volunteer: int, condition: str) -> Any:
+    """The volunteer's parameters; with the haptic steering off in the control condition."""
+    params = volunteers(cfg.volunteers, population_seed(cfg))[volunteer]
+    if condition == "no_haptic":
+        return dataclasses.replace(params, haptic_gain_rad_per_s=0.0, haptic_weight=0.0)
+    return params
+
+
+def make_task(cfg: UnknownGoalConfig, goal_xy_m: tuple[float, float]) -> Any:
+    from human_model.task import Task
+
+    return Task(
+        p_start_world=cfg.p_start_world_m,
+        p_goal_world=(goal_xy_m[0], goal_xy_m[1], cfg.p_start_world_m[2]),
+        goal_known=False,
+        keepout_center_xy=cfg.keepout_center_xy_m,
+        keepout_radius_m=cfg.keepout_radius_m,
+        time_limit_s=cfg.time_limit_s,
+        mode="unknown_goal",
+    )
+
+
+def simulate_trial(job: UnknownGoalJob) -> UnknownGoalRow:
+    """One unknown-goal trial with the VAF."""
+    from controller.config import ControllerConfig
+    from sim.trial import TrialSpec, run_trial
+
+    cfg, trial = job.config, job.trial
+    spec = TrialSpec(
+        ControllerConfig.preset("VAF"),
+        volunteer_for(cfg, trial.volunteer, trial.condition),
+        make_task(cfg, trial.goal_xy_m),
+        trial.seed,
+    )
+    res = run_trial(spec)
+    final = res.log.p_grip[-1]
+    return UnknownGoalRow(
+        trial.volunteer,
+        trial.goal_index,
+        trial.condition,
+        trial.goal_xy_m[0],
+        trial.goal_xy_m[1],
+        math.dist(final[:2].tolist(), trial.goal_xy_m),
+        res.outcome.t_end_s,
+        float(final[0]),
+        float(final[1]),
+        res.outcome.end,
+        res.outcome.fault,
+        trial.seed,
+    )
+
+
+class GoalStats(NamedTuple):
+    """Final error across volunteers for one goal index and condition [m]."""
+
+    condition: str
+    goal_index: int
+    n: int
+    mean_m: float
+    sd_m: float
+    median_m: float
+    min_m: float
+    max_m: float
+    timeouts: int  # trials in which the operator was still searching at the time limit
+
+
+def goal_stats(rows: Sequence[UnknownGoalRow]) -> tuple[GoalStats, ...]:
+    """Per condition and goal index, in that order."""
+    out = []
+    for c in CONDITIONS:
+        for g in sorted({r.goal_index for r in rows}):
+            sel = [r for r in rows if r.condition == c and r.goal_index == g]
+            if not sel:
+                continue
+            e = np.array([r.error_m for r in sel])
+            out.append(GoalStats(c, g, e.size, float(e.mean()), float(e.std(ddof=1)) if e.size > 1 else 0.0,
+                                 float(np.median(e)), float(e.min()), float(e.max()), sum(r.end == "timeout" for r in sel)))
+    return tuple(out)

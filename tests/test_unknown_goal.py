@@ -1,0 +1,59 @@
+"""Experiment 2: the goals drawn, the control condition, and the VAF's haptic guidance in closed loop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from experiments.errors import ExperimentConfigError
+from experiments.unknown_goal import (
+    UnknownGoalConfig,
+    UnknownGoalJob,
+    draw_goals,
+    simulate_trial,
+    trial_list,
+    volunteer_for,
+)
+
+
+def test_goals_lie_in_the_allowed_area_and_depend_only_on_seed_and_volunteer():
+    cfg = UnknownGoalConfig(volunteers=4, goals=3, seed=7)
+    for v in range(cfg.volunteers):
+        goals = draw_goals(cfg, v)
+        assert len(goals) == 3 and len(set(goals)) == 3
+        for g in goals:
+            r = math.hypot(*g)
+            assert cfg.goal_radius_range_m[0] <= r <= cfg.goal_radius_range_m[1]
+            assert cfg.goal_angle_deg[0] <= math.degrees(math.atan2(g[1], g[0])) <= cfg.goal_angle_deg[1]
+            assert cfg.goal_distance_range_m[0] <= math.dist(g, cfg.p_start_world_m[:2]) <= cfg.goal_distance_range_m[1]
+    assert draw_goals(UnknownGoalConfig(volunteers=9, seed=7), 2) == draw_goals(cfg, 2)
+    assert draw_goals(UnknownGoalConfig(seed=8), 2) != draw_goals(cfg, 2)
+
+
+def test_both_conditions_share_goals_and_seeds_and_only_the_control_has_steering_off():
+    cfg = UnknownGoalConfig(volunteers=2, goals=2)
+    trials = trial_list(cfg)
+    assert len(trials) == 2 * 2 * 2 and len({t.key for t in trials}) == len(trials)
+    for haptic, control in zip(trials[::2], trials[1::2]):
+        assert (haptic.condition, control.condition) == ("haptic", "no_haptic")
+        assert (haptic.goal_xy_m, haptic.seed) == (control.goal_xy_m, control.seed)
+    on, off = volunteer_for(cfg, 1, "haptic"), volunteer_for(cfg, 1, "no_haptic")
+    assert on.haptic_gain_rad_per_s > 0 and off.haptic_gain_rad_per_s == 0 and off.haptic_weight == 0
+    assert off.arm_stiffness_N_per_m == on.arm_stiffness_N_per_m
+
+
+def test_impossible_goal_area_is_reported():
+    with pytest.raises(ExperimentConfigError, match="widen"):
+        draw_goals(UnknownGoalConfig(goal_distance_range_m=(3.0, 4.0)), 0)
+    with pytest.raises(ExperimentConfigError, match="keep-out"):
+        UnknownGoalConfig(goal_radius_range_m=(0.2, 0.6))
+
+
+def test_haptic_guidance_ends_markedly_nearer_the_goal_than_pushing_without_steering():
+    cfg = UnknownGoalConfig(volunteers=3, goals=2, seed=1)
+    rows = [simulate_trial(UnknownGoalJob(t, cfg)) for t in trial_list(cfg)]
+    haptic = np.array([r.error_m for r in rows if r.condition == "haptic"])
+    control = np.array([r.error_m for r in rows if r.condition == "no_haptic"])
+    assert all(r.end != "fault" for r in rows)
+    # medians: a trial stuck at the reach limit or walking away on the flat d_back plateau is one outlier
+    assert np.median(haptic) < 0.5 * np.median(control), (haptic, control)
