@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import argparse
 import functools
-import multiprocessing
 import os
-import signal
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -24,6 +21,7 @@ from tqdm import tqdm
 
 from experiments.config_file import CampaignConfig, differences
 from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
+from experiments.executors import BACKENDS, executor
 from experiments.known_goal import MAX_REPS, MAX_VOLUNTEERS, Trial, TrialKey, make_task, population_seed, trial_list
 from experiments.metrics import compute_metrics, normalised_time_profile
 from experiments.results_io import (
@@ -221,10 +219,13 @@ def run_campaign(
     trial_fn: TrialFunction = simulate_trial,
     progress: bool = True,
     record_every_k: int = 0,
+    backend: str = "local",
+    address: str | None = None,
 ) -> CampaignRun:
     """Run (or resume) the campaign `cfg` into out_dir with `workers` processes (1: in this process).
 
-    record_every_k > 0: each trial run now is also recorded to out_dir/recordings/*.rrd (every k-th period)."""
+    record_every_k > 0: each trial run now is also recorded to out_dir/recordings/*.rrd (every k-th period).
+    backend "ray" runs the trials as Ray tasks (a local cluster of `workers` CPUs, or the one at `address`)."""
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
         raise ExperimentConfigError(f"workers={workers!r} must be an integer in [1, {MAX_WORKERS}]")
     t0 = time.perf_counter()
@@ -248,11 +249,7 @@ def run_campaign(
         bar.update(1)
 
     try:
-        if workers == 1 or len(pending) <= 1:
-            for job in jobs:
-                finished(trial_fn(job))
-        else:
-            _run_pool(trial_fn, jobs, workers, finished)
+        executor(backend, address)(trial_fn, jobs, workers, finished)
     finally:
         bar.close()
         writer.close()
@@ -268,29 +265,6 @@ def run_campaign(
         len(pending),
         time.perf_counter() - t0,
     )
-
-
-def _ignore_sigint() -> None:
-    """Workers leave Ctrl-C to the parent, which stops the pool after the running trials."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _run_pool(
-    trial_fn: TrialFunction, jobs: list[TrialJob], workers: int, finished: Callable[[TrialOutput], None]
-) -> None:
-    """Run jobs on a 'spawn' process pool (each worker builds its own simulation), results in completion order."""
-    pool = ProcessPoolExecutor(
-        max_workers=min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
-    )
-    try:
-        running: set[Future[TrialOutput]] = {pool.submit(trial_fn, job) for job in jobs}
-        while running:
-            complete, running = wait(running, return_when=FIRST_COMPLETED)
-            for fut in complete:
-                finished(fut.result())  # a failed trial raises here; the finished ones are already saved
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
 
 
 # --- the `vaf campaign` command ------------------------------------------------------------------
@@ -326,6 +300,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a representative short run: 5 volunteers x 4 techniques x 2 reps")
     parser.add_argument("--config", type=Path, metavar="FILE", help="campaign TOML (e.g. a results folder's config.toml); flags override it")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="where trials run: local worker processes, or Ray tasks (pip install -e .[ray])")
+    parser.add_argument("--address", metavar="ADDR", help="with --backend ray: an existing cluster (e.g. auto); default: a local one")
     parser.add_argument("--record", nargs="?", const=5, default=0, type=int_in(1, 1000), metavar="K",
                         help="also save one rerun recording per trial in DIR/recordings (every K-th 4 ms period, default 5)")
 
@@ -350,7 +327,9 @@ def run(args: argparse.Namespace) -> int:
         f"{exp.n_trials} trials, seed {exp.seed}, {workers} worker(s) -> {out_dir}",
         flush=True,
     )
-    result = run_campaign(cfg, out_dir, workers, progress=not args.quiet, record_every_k=args.record)
+    result = run_campaign(
+        cfg, out_dir, workers, progress=not args.quiet, record_every_k=args.record, backend=args.backend, address=args.address
+    )
     report = write_report(cfg, result.rows, result.series, out_dir)
     recordings = sorted((Path(out_dir) / RECORDINGS_DIR).glob("*.rrd"))
     if recordings:

@@ -22,6 +22,8 @@ COMMANDS = (
     ("view", "experiments.cmd_view"),
     ("interactive", "experiments.cmd_interactive"),
     ("gym-baselines", "experiments.cmd_gym_baselines"),
+    ("unknown-goal", "experiments.cmd_unknown_goal"),
+    ("stability", "experiments.cmd_stability"),
 )
 BENCHMARKS = (
     ("sim", "experiments.bench_sim"),

@@ -19,7 +19,7 @@ from matplotlib.lines import Line2D
 
 from controller.config import to_dict
 from experiments.campaign import MAX_WORKERS, default_workers, int_in
-from experiments.ray_backend import BACKENDS, run_sweep
+from experiments.executors import BACKENDS, run_sweep
 from experiments.stability import (
     QUICK,
     THESIS_D_NS_PER_M,

@@ -21,7 +21,7 @@ from matplotlib.patches import Patch
 
 from controller.config import to_dict
 from experiments.campaign import MAX_WORKERS, default_workers, int_in
-from experiments.ray_backend import BACKENDS, run_sweep
+from experiments.executors import BACKENDS, run_sweep
 from experiments.results_io import format_value
 from experiments.unknown_goal import (
     MAX_GOALS,

@@ -327,3 +327,14 @@ def test_an_operator_who_gives_up_at_the_time_limit_is_a_timeout():
     row = simulate_trial(TrialJob(trial, cfg)).row
     assert (row.end, row.reached) == ("timeout", False)
     assert 4.5 < row.completion_time_s < 5.01 and row.position_error_m > 0.1
+
+
+def test_campaign_on_a_local_ray_cluster_writes_the_same_files_as_local_workers(tmp_path):
+    """The real closed loop (short trials) on Ray tasks and on local worker processes."""
+    pytest.importorskip("ray")
+    cfg = CampaignConfig().with_experiment(volunteers=1, reps=1, time_limit_s=3.0)
+    local = run_campaign(cfg, tmp_path / "local", workers=2, progress=False)
+    on_ray = run_campaign(cfg, tmp_path / "ray", workers=2, progress=False, backend="ray")
+    assert on_ray.rows == local.rows and on_ray.n_run == len(local.rows) == 4
+    for name in (TRIALS_FILE, SERIES_FILE):
+        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()

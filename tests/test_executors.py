@@ -6,7 +6,7 @@ from typing import NamedTuple
 import pytest
 
 from experiments.errors import ExperimentConfigError, ResumeError
-from experiments.ray_backend import executor, read_rows, run_sweep
+from experiments.executors import executor, read_rows, run_sweep
 from experiments.stability import StabilityConfig, StabilityRow, jobs, simulate_point
 
 

@@ -1,11 +1,11 @@
 """Where a sweep's trials run: worker processes on this machine or a Ray cluster; and the resumable sweep table.
 
-An executor has the shape of the campaign runner's local pool (`experiments.campaign._run_pool`):
+An executor runs a list of jobs:
 
     executor(trial_fn, jobs, workers, finished) -> None
 
 It runs `trial_fn(job)` for every job and calls `finished(result)` in the calling process, in completion
-order. `executor("local")` is the campaign runner's process pool; `executor("ray", address)` runs every job
+order. `executor("local")` is a 'spawn' process pool on this machine; `executor("ray", address)` runs every job
 as a Ray task (one CPU each) on a local cluster of `workers` CPUs (`address=None`) or on the cluster at
 `address` ("auto", "ray://host:10001", ...). A trial's result depends only on its job, so both give the
 same results for the same seeds.
@@ -20,8 +20,11 @@ from __future__ import annotations
 import csv
 import functools
 import io
+import multiprocessing
 import os
+import signal
 import typing
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from collections.abc import Callable, Hashable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol, TypeVar
@@ -64,14 +67,35 @@ def executor(backend: str, address: str | None = None) -> Executor:
 
 
 def run_local(trial_fn: Callable[[J], R], jobs: list[J], workers: int, finished: Callable[[R], None]) -> None:
-    """In this process (one worker) or on the campaign runner's 'spawn' process pool."""
-    from experiments.campaign import _run_pool
-
+    """In this process (one worker) or on a 'spawn' process pool."""
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
             finished(trial_fn(job))
     else:
         _run_pool(trial_fn, jobs, workers, finished)
+
+
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops the pool after the running trials."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_pool(
+    trial_fn: Callable[[J], R], jobs: list[J], workers: int, finished: Callable[[R], None]
+) -> None:
+    """Run jobs on a 'spawn' process pool (each worker builds its own simulation), results in completion order."""
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint
+    )
+    try:
+        running: set[Future[R]] = {pool.submit(trial_fn, job) for job in jobs}
+        while running:
+            complete, running = wait(running, return_when=FIRST_COMPLETED)
+            for fut in complete:
+                finished(fut.result())  # a failed trial raises here; the finished ones are already saved
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
 
 
 def run_on_ray(
