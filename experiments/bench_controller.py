@@ -155,7 +155,7 @@ def run(periods: int = 10_000, seed: int = 0) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="vaf bench controller", description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--periods", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

@@ -116,7 +116,7 @@ def bench_solver(solver: str, kin: Kinematics, samples: list[Sample]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="vaf bench qp", description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--calls", type=int, default=10_000, help="periods to record and replay (>= 1)")
     parser.add_argument("--solvers", default=",".join(SOLVERS), help=f"comma-separated subset of {','.join(SOLVERS)}")
     args = parser.parse_args(argv)
