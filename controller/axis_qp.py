@@ -184,6 +184,13 @@ class AxisQp:
         self._warm_start = cfg.solver in _WARM_STARTED
         self._v1_last = (1.0, 0.0, 0.0)  # returned when r is unusable before any good axis
 
+    def reset(self) -> None:
+        """Forget the previous task: no warm start from it, and the fallback axis back to world x."""
+        self._x0[:] = 0.0
+        self._lam_x0[:] = 0.0
+        self._lam_g0[:] = 0.0
+        self._v1_last = (1.0, 0.0, 0.0)
+
     def solve(
         self,
         q_rad: np.ndarray,

@@ -172,7 +172,9 @@ class JointReferenceGenerator:
             self._qd[:] = 0.0
         # Safety net (np.minimum/np.maximum: np.clip costs 3x more at this size).
         qd = np.minimum(np.maximum(self._qd, self._lo), self._hi)
-        q_next = np.minimum(np.maximum(self._q + qd * self._period_s, self._q_min), self._q_max)
+        # A reference already beyond a limit may not go deeper but is never snapped back (that would jump).
+        q_lo, q_hi = np.minimum(self._q_min, self._q), np.maximum(self._q_max, self._q)
+        q_next = np.minimum(np.maximum(self._q + qd * self._period_s, q_lo), q_hi)
         qd = (q_next - self._q) / self._period_s
         self._qd_prev[:] = qd
         self._q_last = q_next

@@ -86,7 +86,6 @@ class Kinematics:
             raise KinematicsError(f"robot model not found: {mjcf_path}")
         root = ET.parse(mjcf_path).getroot()
         self.model = pin.buildModelFromMJCF(str(mjcf_path))
-        self.data = self.model.createData()
         if self.model.nq != 6:
             raise KinematicsError(f"expected a 6-joint arm in {mjcf_path}, got nq={self.model.nq}")
 

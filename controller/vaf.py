@@ -127,6 +127,8 @@ class VariableAdmittanceLaw:
         self._m = self._mass(0.0, self._d)
         self._c = 0.0
         self._v1: Vec3 = (1.0, 0.0, 0.0)
+        if self._qp is not None:
+            self._qp.reset()  # a trial's result must not depend on the trial before it
         self.set_goal(p_world_grip, goal_world)
         self._v1 = goal_axis(self._p_start, self._p_goal, self._v1)
         self._axes = principal_axes(self._v1)

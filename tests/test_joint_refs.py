@@ -361,3 +361,19 @@ def test_qp_matches_bounded_least_squares(solver: str) -> None:
         assert np.allclose(res.qd_ref_rad_s, ref, atol=tol)
         n_match += 1
     assert n_match >= 20
+
+
+def test_a_reference_beyond_a_limit_is_not_snapped_back():
+    """Starting past a joint limit (e.g. a model limit tighter than the hardware's) must not make q_ref jump."""
+    q_min = np.deg2rad([-180, -90, -230, -200, -115, -400.0])
+    q_max = np.deg2rad([180, 110, 50, 200, 115, 400.0])
+    qd_max = np.deg2rad([200, 200, 260, 360, 360, 450.0])
+    gen = JointReferenceGenerator(JointRefConfig(), q_min, q_max, qd_max, 0.004)
+    q = np.array([0.0, 0.3, -0.2, 0.0, q_max[4] + 0.05, 0.0])
+    J = np.vstack([np.eye(3, 6), np.eye(3, 6, 3)])
+    for _ in range(5):
+        out = gen.step(q, J, np.zeros(3))
+        assert np.all(np.abs(out.qd_ref_rad_s) <= qd_max + 1e-12)
+        assert out.q_ref_next_rad[4] <= q[4] + 1e-12  # no deeper
+        assert abs(out.q_ref_next_rad[4] - q[4]) <= qd_max[4] * 0.004 + 1e-12  # and no jump
+        q = out.q_ref_next_rad
