@@ -5,8 +5,9 @@ operator moved the robot with a very stiff arm, until the robot oscillated: d_mi
 point of a grid (plant delay) x (m) x (d) x (operator arm stiffness K) is one short stiff-arm trial on the
 simulated plant (servo, reference delay, FT-sensor sampling and the controller's force filter included):
 the constant-parameter controller (the IAF preset with (m, d) replaced) and the operator in "stiff_arm"
-mode, moving the handle back and forth along x (0.05 m at 0.4 Hz: a peak intended speed of 0.13 m/s, half
-the controller's 0.25 m/s speed cap, so the cap does not shape the interaction) with a co-contracted arm of
+mode, moving the handle back and forth along x (0.05 m at 0.25 Hz: a peak intended speed of 0.08 m/s, a
+third of the controller's 0.25 m/s speed cap, so the cap does not shape the interaction; the arm's impedance
+alone drives the stroke: the operator's effort pacing and delayed visual correction are off in this mode) with a co-contracted arm of
 stiffness K and damping B = arm_damping_ratio_s · K (default 0.03 s, the least damped arm of the
 population: the worst case). Every point uses the same volunteer and the same trial seed (common random
 numbers), so points differ only by their parameters.
@@ -14,7 +15,7 @@ numbers), so points differ only by their parameters.
 A point is unstable when, after `settle_s`, the measured force oscillates (`experiments.oscillation`:
 share of force power above the band >= 0.3, RMS above the band >= 1 N, envelope growth >= 0.25), or the
 controller made a safety stop (force limit), or the loop faulted. The band is this task's voluntary band,
-1 Hz (2.5x the 0.4 Hz stroke), not the 2 Hz that bounds voluntary motion in general (Dimeas & Aspragathos
+1 Hz (4x the 0.25 Hz stroke, above its third harmonic), not the 2 Hz that bounds voluntary motion in general (Dimeas & Aspragathos
 2016): with 40 ms of delay the plant oscillates at 1.5-2 Hz (e.g. m = 10 kg, d = 10 N·s/m, K = 4000 N/m:
 ±50 N at ~1.7 Hz), which a 2 Hz edge cannot see. Each row also carries the 2 Hz index and verdict, so the
 literature criterion's map can be compared. (m, d) is stable at a delay when stable for every arm
@@ -54,7 +55,7 @@ QUICK = {
     "delay_periods": (3, 6),
 }
 NOMINAL_DELAY_PERIODS = 3  # sim.plant.PlantConfig's default (12 ms)
-TASK_BAND_HZ = 1.0  # voluntary band of the 0.4 Hz stroke (see the module docstring) [Hz]
+TASK_BAND_HZ = 1.0  # voluntary band of the 0.25 Hz stroke (see the module docstring) [Hz]
 _POPULATION_STREAM = 2
 _TRIAL_STREAM = 4
 
@@ -68,12 +69,12 @@ class StabilityConfig:
     arm_stiffness_N_per_m: tuple[float, ...] = FULL_ARM_STIFFNESS_N_PER_M  # co-contracted arm [N/m]
     delay_periods: tuple[int, ...] = FULL_DELAY_PERIODS  # plant reference delay [4 ms periods]
     arm_damping_ratio_s: float = 0.03  # B = ratio·K; population range 0.03-0.07 s (human_model/params.py)
-    duration_s: float = 5.0  # stiff-arm interaction per point [s]
-    settle_s: float = 1.0  # the oscillation index looks at the force after this [s]
+    duration_s: float = 7.0  # stiff-arm interaction per point [s]
+    settle_s: float = 4.0  # after the stroke's one-cycle fade-in; the index looks at the force after this [s]
     p_start_world_m: tuple[float, float, float] = (0.50, 0.0, 0.45)  # the home grip position
     stroke_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     stroke_amplitude_m: float = 0.05  # half-stroke [m]
-    stroke_freq_Hz: float = 0.4
+    stroke_freq_Hz: float = 0.25
     bandwidth_rad_s: float = 10.0  # the VAF's mass law m = d / bandwidth (VafConfig.bandwidth_rad_s)
     margin: float = 2.0  # recommended minima = margin x the critical point
     seed: int = 1

@@ -216,8 +216,15 @@ class Operator:
             ex, ey = ex - along * ux, ey - along * uy
         ex, ey = self._keep_clear(sx, sy, ex, ey, outer=False)  # nor correcting through the column
         ex, ey = self._push_off(sx, sy, ex, ey)
-        vdx, vdy, vdz = sigma * hx + g * ex, sigma * hy + g * ey, sigma * hz + g * ez
         r_hat = self.felt.value_Ns_per_m
+        if self.phase is Phase.STIFF:
+            # A co-contracted arm drives the stroke by its impedance: no effort pacing from the felt load and
+            # (unless the task asks for it) no delayed visual correction, so that what oscillates in the
+            # stability sweep is the robot coupled to a stiff arm, not the operator's own delayed loops.
+            r_hat = RESISTANCE_PRIOR_NS_PER_M
+            if not self.task.stiff_arm_visual_correction:
+                g = 0.0
+        vdx, vdy, vdz = sigma * hx + g * ex, sigma * hy + g * ey, sigma * hz + g * ez
         lead = r_hat / self.arm.stiffness_N_per_m
         tx, ty, tz = self.tremor.step(dt)
         xd = (plan[0] + lead * vdx + tx, plan[1] + lead * vdy + ty, plan[2] + lead * vdz + tz)

@@ -49,6 +49,9 @@ class Task:
     stiff_arm_amplitude_m: float = 0.10  # back-and-forth half-stroke [m]
     stiff_arm_freq_Hz: float = 0.4  # back-and-forth rate [Hz]
     stiff_arm_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)  # (3,) stroke direction, normalised here
+    # stiff arm: also correct what is seen (delayed); off by default so that a stability sweep measures the
+    # robot against a stiff arm, not the operator's own delayed visual loop
+    stiff_arm_visual_correction: bool = False
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__

@@ -209,7 +209,7 @@ def _first_change(t: np.ndarray, dxd: np.ndarray) -> float:
 
 def test_visual_delay_shows_in_the_intended_point_while_the_passive_arm_responds_at_once(volunteers) -> None:
     params = dataclasses.replace(volunteers[0], visual_delay_s=0.2, haptic_delay_s=0.12)
-    hold = Task((0.5, 0.0, 0.45), GOAL, mode="stiff_arm", stiff_arm_amplitude_m=0.0)
+    hold = Task((0.5, 0.0, 0.45), GOAL, mode="stiff_arm", stiff_arm_amplitude_m=0.0, stiff_arm_visual_correction=True)
     t, df, dxd, k = _step_responses(params, hold, 0.002, 1.0, 1.6)
     before = t < 1.0
     assert np.all(df[before] == 0.0) and np.all(dxd[before] == 0.0)
@@ -324,3 +324,12 @@ def test_bad_inputs_are_rejected(volunteers) -> None:
         Operator(volunteers[0], reach_task(), -1)
     with pytest.raises(HumanModelError, match="VolunteerParams"):
         Operator(volunteers[0].to_dict(), reach_task(), 0)  # type: ignore[arg-type]
+
+
+def test_a_stiff_arm_without_visual_correction_ignores_what_it_sees(volunteers) -> None:
+    """Stability-sweep mode: after a step in the handle position only the passive impedance answers."""
+    params = dataclasses.replace(volunteers[0], visual_delay_s=0.2, haptic_delay_s=0.12)
+    hold = Task((0.5, 0.0, 0.45), GOAL, mode="stiff_arm", stiff_arm_amplitude_m=0.0)
+    t, df, dxd, k = _step_responses(params, hold, 0.002, 1.0, 1.6)
+    after = t >= 1.0
+    assert np.allclose(df[after, 0], -k * 0.002, rtol=1e-9, atol=1e-9) and np.all(dxd == 0.0)

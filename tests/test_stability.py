@@ -15,7 +15,7 @@ from experiments.stability import (
     stable_points,
 )
 
-SHORT = StabilityConfig(duration_s=4.0)
+SHORT = StabilityConfig(duration_s=7.0, settle_s=4.0)  # the defaults, spelled out
 
 
 def point(m_kg: float, d_Ns_per_m: float, k_N_per_m: float, delay: int = 3) -> StabilityRow:
