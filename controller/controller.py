@@ -46,7 +46,7 @@ class AdmittanceController:
         self.kin = kinematics
         T = config.period_s
         limits = (kinematics.q_min_rad, kinematics.q_max_rad, kinematics.qd_max_rad_s)
-        self._force = ForcePreprocessor(config.force, T, kinematics.handle_mass_kg)
+        self._force = ForcePreprocessor(config.force, T, kinematics.handle_mass_kg, config.admittance.planar)
         self._filter = AdmittanceFilter(T)
         self._safety = Safety(config.safety, T)
         self._joint_refs = JointReferenceGenerator(config.joint_refs, *limits, T)
@@ -143,6 +143,9 @@ class AdmittanceController:
             return self._hold(meas.t_s, faults)
 
         law = self._law.update(self._f, self._filter.velocity, meas.q_rad, kin)
+        if not (0.0 < law.m_xy_kg < math.inf and 0.0 < law.d_xy_Ns_per_m < math.inf
+                and 0.0 < law.m_z_kg < math.inf and 0.0 < law.d_z_Ns_per_m < math.inf):  # e.g. an injected law
+            return self._hold(meas.t_s, Fault.BAD_PARAMETERS)
         self._law_out = law
         v = self._filter.step(self._f, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
         kin_ref = self.kin.compute(self._q_ref)

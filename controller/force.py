@@ -36,8 +36,9 @@ class ForceSample(NamedTuple):
 class ForcePreprocessor:
     """Tare, weight compensation, rotation to W, low-pass filter and deadband for one FT sensor."""
 
-    def __init__(self, cfg: ForceConfig, period_s: float, handle_mass_kg: float) -> None:
+    def __init__(self, cfg: ForceConfig, period_s: float, handle_mass_kg: float, planar: bool = False) -> None:
         self.cfg = cfg
+        self.planar = planar  # deadband on the horizontal and the vertical force separately (ALGORITHM.md §7)
         self.handle_mass_kg = handle_mass_kg
         self._weight_world_N = handle_mass_kg * G_WORLD_M_S2  # (3,) m_handle g_world
         self._alpha = math.exp(-2.0 * math.pi * cfg.cutoff_hz * period_s)  # exact first-order discretisation
@@ -84,6 +85,13 @@ class ForcePreprocessor:
         a = self._alpha
         self._f_lp_N = a * self._f_lp_N + (1.0 - a) * f_raw  # y[k] = a y[k-1] + (1-a) x[k]
         f = self._f_lp_N
-        if self.cfg.zero_below_deadband and math.hypot(*f.tolist()) < self.cfg.deadband_N:
-            f = np.zeros(3)
+        if self.cfg.zero_below_deadband:
+            fx, fy, fz = f.tolist()
+            dead = self.cfg.deadband_N
+            if not self.planar:
+                if math.sqrt(fx * fx + fy * fy + fz * fz) < dead:
+                    f = np.zeros(3)
+            else:  # leaning on the handle must not let a horizontal residual creep through
+                f = np.array([0.0 if math.hypot(fx, fy) < dead else fx, 0.0 if math.hypot(fx, fy) < dead else fy,
+                              0.0 if abs(fz) < dead else fz])
         return ForceSample(f, f_raw)

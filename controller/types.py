@@ -19,6 +19,7 @@ class Fault(enum.IntFlag):
     STATE_NONFINITE = enum.auto()  # NaN or inf in the measured joint state
     CLOCK = enum.auto()  # the measurement's time did not advance past the previous one
     FORCE_LIMIT = enum.auto()  # the human force exceeded the safety limit (latched)
+    BAD_PARAMETERS = enum.auto()  # the parameter law gave a mass or damping that is not finite and > 0
 
 
 class Measurement(NamedTuple):

@@ -351,6 +351,20 @@ def test_an_injected_law_replaces_the_configured_one():
     np.testing.assert_allclose(res.diag.v_ref_m_s, (0.0, 0.1, 0.0), atol=2e-4)
 
 
+@pytest.mark.parametrize("m_kg, d_Ns_per_m", [(0.0, 40.0), (4.0, -40.0), (math.nan, 40.0), (4.0, math.inf)])
+def test_an_injected_law_with_bad_parameters_holds_instead_of_moving(m_kg, d_Ns_per_m):
+    law = ConstantLaw(m_kg, d_Ns_per_m, 25.0, 250.0)
+    rig = Rig(ControllerConfig.preset("VAF"))
+    rig.ctl = AdmittanceController(ControllerConfig.preset("VAF"), KIN, law=law)
+    rig.ctl.tare(reading((0.0, 0.0, 0.0), rig.q), rig.q)
+    rig.ctl.reset(rig.q, GOAL, 0.0)
+    q_ref0 = rig.ctl.q_ref_rad.copy()
+    res = rig.run(np.array([0.0, 20.0, 0.0]), 50)
+    assert res.diag.holding and res.diag.faults & Fault.BAD_PARAMETERS
+    np.testing.assert_array_equal(res.command.q_ref_rad, q_ref0)
+    np.testing.assert_array_equal(res.command.qd_ref_rad_s, np.zeros(6))
+
+
 # --- the safety layer's pure functions --------------------------------------------------------
 
 vec = st.tuples(*[st.floats(-2.0, 2.0)] * 3)

@@ -154,3 +154,19 @@ def test_tare_refuses_a_bad_reading_and_keeps_the_old_bias():
     with pytest.raises(SensorError, match="SENSOR_RANGE"):
         pre.tare(np.array([0, 0, 500.0, 0, 0, 0]), R)
     np.testing.assert_allclose(pre.bias_N, (1.0, 2.0, 3.0), atol=1e-12)
+
+
+def test_planar_deadband_acts_on_the_horizontal_and_vertical_force_separately():
+    """Leaning on the handle (3 N down) must not let a 0.6 N horizontal residual through in the planar variant."""
+    pre = ForcePreprocessor(ForceConfig(deadband_N=1.0, cutoff_hz=100.0), T, M_HANDLE, planar=True)
+    R = np.eye(3)
+    pre.tare(reading((0, 0, 0), R, np.zeros(3)), R)
+    for f_hand, expected in (((0.6, 0.0, 3.0), (0.0, 0.0, 3.0)), ((1.5, 0.0, 0.5), (1.5, 0.0, 0.0)), ((0.6, 0.0, 0.5), (0, 0, 0))):
+        for _ in range(200):  # let the low-pass settle
+            out = pre.update(reading(f_hand, R, np.zeros(3)), R)
+        np.testing.assert_allclose(out.f_world_N, expected, atol=1e-9)
+    spatial = ForcePreprocessor(ForceConfig(deadband_N=1.0, cutoff_hz=100.0), T, M_HANDLE, planar=False)
+    spatial.tare(reading((0, 0, 0), R, np.zeros(3)), R)
+    for _ in range(200):
+        out = spatial.update(reading((0.6, 0.0, 3.0), R, np.zeros(3)), R)
+    np.testing.assert_allclose(out.f_world_N, (0.6, 0.0, 3.0), atol=1e-9)  # 3-D: |f| above the deadband passes
