@@ -118,8 +118,8 @@ class VariableAdmittanceLaw:
 
     @property
     def axes(self) -> Axes:
-        """The ellipsoid's principal axes at the last update (for display)."""
-        return self._axes
+        """The ellipsoid's principal axes at the last update (for display; the law itself needs only v1)."""
+        return principal_axes(self._v1)
 
     def reset(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
         """Start a task at p_world_grip toward goal_world; parameters start at the cross-axis values."""
@@ -131,7 +131,6 @@ class VariableAdmittanceLaw:
             self._qp.reset()  # a trial's result must not depend on the trial before it
         self.set_goal(p_world_grip, goal_world)
         self._v1 = goal_axis(self._p_start, self._p_goal, self._v1)
-        self._axes = principal_axes(self._v1)
         m_z, d_z = self._z_parameters()
         self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, 0.0, 0.0, "off", 0.0, ())
 
@@ -161,7 +160,6 @@ class VariableAdmittanceLaw:
                 res = self._qp.solve(q_rad, kin.J_grip, np.array(r), kin.p_world_grip, kin.p_world_shoulder)
                 self._v1 = tuple(res.v1.tolist())
                 qp_status, qp_us, qp_active = res.status, res.solve_us, res.active
-        self._axes = principal_axes(self._v1, self._axes.v2)
 
         fx, fy, fz = f_world_N.tolist()
         if self.planar:
