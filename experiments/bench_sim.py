@@ -22,7 +22,8 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from experiments.campaign import MAX_WORKERS, TrialJob, default_workers, int_in, run_campaign, trial_spec
+from experiments.arguments import MAX_WORKERS, default_workers, int_in
+from experiments.campaign import TrialJob, run_campaign, trial_spec
 from experiments.config_file import CampaignConfig
 from experiments.known_goal import trial_list
 

@@ -21,7 +21,8 @@ from tqdm import tqdm
 
 from experiments.config_file import CampaignConfig, differences
 from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
-from experiments.executors import BACKENDS, executor
+from experiments.arguments import MAX_WORKERS, add_execution_arguments, default_workers, int_in
+from experiments.executors import executor
 from experiments.known_goal import MAX_REPS, MAX_VOLUNTEERS, Trial, TrialKey, make_task, population_seed, trial_list
 from experiments.metrics import compute_metrics, normalised_time_profile
 from experiments.results_io import (
@@ -40,13 +41,6 @@ from experiments.results_io import (
 
 CONFIG_FILE = "config.toml"
 RECORDINGS_DIR = "recordings"
-MAX_WORKERS = 64
-
-
-def default_workers() -> int:
-    """One worker per core this process may use."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return min(cores, MAX_WORKERS)
 
 
 class TrialJob(NamedTuple):
@@ -275,34 +269,15 @@ DEFAULT_OUT = Path("results/campaign")
 DEFAULT_QUICK_OUT = Path("results/quick")
 
 
-def int_in(lo: int, hi: int) -> Callable[[str], int]:
-    """argparse type: an integer in [lo, hi]; the error names the bad value and the range."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"{value} is out of range; valid: {lo} to {hi}")
-        return value
-
-    return parse
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, metavar="DIR", help=f"results folder (default {DEFAULT_OUT}, with --quick {DEFAULT_QUICK_OUT}); "
                         "an existing one with the same configuration is resumed")
     parser.add_argument("--volunteers", type=int_in(1, MAX_VOLUNTEERS), metavar="N", help="synthetic volunteers (default 10)")
     parser.add_argument("--reps", type=int_in(1, MAX_REPS), metavar="R", help="repetitions per technique (default 5)")
     parser.add_argument("--seed", type=int_in(0, 2**63 - 1), metavar="S", help="campaign seed (default 1)")
-    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W", help=f"worker processes (default {default_workers()}: one per core)")
     parser.add_argument("--quick", action="store_true", help="a representative short run: 5 volunteers x 4 techniques x 2 reps")
     parser.add_argument("--config", type=Path, metavar="FILE", help="campaign TOML (e.g. a results folder's config.toml); flags override it")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--backend", choices=BACKENDS, default="local",
-                        help="where trials run: local worker processes, or Ray tasks (pip install -e .[ray])")
-    parser.add_argument("--address", metavar="ADDR", help="with --backend ray: an existing cluster (e.g. auto); default: a local one")
+    add_execution_arguments(parser)
     parser.add_argument("--record", nargs="?", const=5, default=0, type=int_in(1, 1000), metavar="K",
                         help="also save one rerun recording per trial in DIR/recordings (every K-th 4 ms period, default 5)")
 

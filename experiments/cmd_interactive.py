@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from controller.config import PRESETS
-from experiments.campaign import int_in
+from experiments.arguments import int_in
 
 HELP = "push the simulated handle with the mouse (MuJoCo viewer); switch techniques and move the goal live"
 EXIT_NO_DISPLAY = 1

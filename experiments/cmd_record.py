@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.campaign import int_in
+from experiments.arguments import int_in
 from experiments.config_file import CampaignConfig
 from experiments.errors import ExperimentConfigError
 from experiments.known_goal import MAX_VOLUNTEERS, make_task, population_seed, trial_seed

@@ -18,8 +18,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from controller.config import to_dict
-from experiments.campaign import MAX_WORKERS, default_workers, int_in
-from experiments.executors import BACKENDS, run_sweep
+from experiments.arguments import add_execution_arguments, default_workers, int_in
+from experiments.executors import run_sweep
 from experiments.stability import (
     QUICK,
     THESIS_D_NS_PER_M,
@@ -48,17 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--delay-periods", type=int_in(0, 50), nargs="+", metavar="N",
                         help="plant reference delays to sweep, in 4 ms periods (default 3 6 10; --quick 3 6)")
     parser.add_argument("--seed", type=int_in(0, 2**63 - 1), metavar="S", help="seed of the volunteer and the trials (default 1)")
-    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W",
-                        help=f"parallel trials (default {default_workers()}: one per core)")
-    parser.add_argument("--backend", choices=BACKENDS, default="local", help="where trials run (default local processes)")
-    parser.add_argument("--address", metavar="ADDR", help="Ray cluster address with --backend ray (default: a local cluster)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("stability", help=HELP, description=HELP)
-    add_arguments(parser)
-    parser.set_defaults(func=run)
+    add_execution_arguments(parser)
 
 
 def config_from_args(args: argparse.Namespace) -> StabilityConfig:

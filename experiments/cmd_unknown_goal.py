@@ -20,8 +20,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from controller.config import to_dict
-from experiments.campaign import MAX_WORKERS, default_workers, int_in
-from experiments.executors import BACKENDS, run_sweep
+from experiments.arguments import add_execution_arguments, default_workers, int_in
+from experiments.executors import run_sweep
 from experiments.results_io import format_value
 from experiments.unknown_goal import (
     MAX_GOALS,
@@ -52,17 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--volunteers", type=int_in(1, MAX_VOLUNTEERS), default=10, metavar="N", help="synthetic volunteers (default 10)")
     parser.add_argument("--goals", type=int_in(1, MAX_GOALS), default=3, metavar="G", help="unknown goals per volunteer (default 3)")
     parser.add_argument("--seed", type=int_in(0, 2**63 - 1), default=1, metavar="S", help="seed of volunteers, goals and trials (default 1)")
-    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W",
-                        help=f"parallel trials (default {default_workers()}: one per core)")
-    parser.add_argument("--backend", choices=BACKENDS, default="local", help="where trials run (default local processes)")
-    parser.add_argument("--address", metavar="ADDR", help="Ray cluster address with --backend ray (default: a local cluster)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("unknown-goal", help=HELP, description=HELP)
-    add_arguments(parser)
-    parser.set_defaults(func=run)
+    add_execution_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

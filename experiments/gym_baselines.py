@@ -25,7 +25,7 @@ import numpy as np
 
 import sim
 from controller.config import ControllerConfig
-from experiments.campaign import int_in
+from experiments.arguments import int_in
 from sim.gym_env import REWARD_TERMS
 
 TECHNIQUES = ("VAF", "IAF-L", "IAF-M", "IAF-H")
