@@ -156,55 +156,34 @@ class AdmittanceController:
         elif safe.speed_capped or safe.workspace_clipped:
             self._filter.set_velocity(safe.v_m_s)
         self._q_ref = out.q_ref_next_rad
-        diag = Diagnostics(
-            meas.t_s,
-            self._f,
-            out.v_achieved_m_s,
-            self._p_e,
-            law.m_xy_kg,
-            law.d_xy_Ns_per_m,
-            law.m_z_kg,
-            law.d_z_Ns_per_m,
-            np.array(law.v1),
-            law.s_bar,
-            law.c,
-            law.qp_status,
-            law.qp_solve_us,
-            law.qp_active,
-            faults,
-            False,
-            safe.speed_capped,
-            safe.workspace_clipped,
-            out.limited,
+        diag = self._diagnostics(
+            meas.t_s, out.v_achieved_m_s, law, faults, False, safe.speed_capped, safe.workspace_clipped, out.limited
         )
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
+
+    def _diagnostics(
+        self,
+        t_s: float,
+        v_ref_m_s: np.ndarray,
+        law: LawOutput,
+        faults: Fault,
+        holding: bool,
+        speed_capped: bool,
+        workspace_clipped: bool,
+        joint_limited: bool,
+    ) -> Diagnostics:
+        return Diagnostics(
+            t_s, self._f, v_ref_m_s, self._p_e, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m,
+            np.array(law.v1), law.s_bar, law.c, law.qp_status, law.qp_solve_us, law.qp_active, faults, holding,
+            speed_capped, workspace_clipped, joint_limited,
+        )  # fmt: skip
 
     def _hold(self, t_s: float, faults: Fault) -> StepResult:
         """Zero-velocity hold at the current reference; the last good force and parameters are reported."""
         self._filter.set_velocity((0.0, 0.0, 0.0))
         self._joint_refs.reset()  # restart from rest
-        law = self._law_out
-        diag = Diagnostics(
-            t_s,
-            self._f,
-            np.zeros(3),
-            self._p_e,
-            law.m_xy_kg,
-            law.d_xy_Ns_per_m,
-            law.m_z_kg,
-            law.d_z_Ns_per_m,
-            np.array(law.v1),
-            law.s_bar,
-            law.c,
-            "hold",
-            0.0,
-            (),
-            faults,
-            True,
-            False,
-            False,
-            False,
-        )
+        law = self._law_out._replace(qp_status="hold", qp_solve_us=0.0, qp_active=())
+        diag = self._diagnostics(t_s, np.zeros(3), law, faults, True, False, False, False)
         return StepResult(Command(self._q_ref.copy(), np.zeros(6)), diag)
 
 
