@@ -69,7 +69,7 @@ def test_backend_choice_is_validated():
 
 SMALL = StabilityConfig(
     m_kg=(1.0, 2.0, 10.0), d_Ns_per_m=(10.0, 20.0, 100.0), arm_stiffness_N_per_m=(4000.0,), delay_periods=(3,),
-    duration_s=4.0,
+    duration_s=4.0, settle_s=1.0,  # short runs: the table must match, whatever it says
 )
 
 
