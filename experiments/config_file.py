@@ -52,6 +52,11 @@ class CampaignConfig:
             raise ExperimentConfigError(
                 f"controllers are given for {list(names)} but experiment.techniques={list(self.experiment.techniques)}"
             )
+        for name, ctrl in self.controllers:
+            if ctrl.period_s != self.sim.plant.period_s:
+                raise ExperimentConfigError(
+                    f"controllers.{name}.period_s={ctrl.period_s} must equal sim.plant.period_s={self.sim.plant.period_s}"
+                )
 
     def controller(self, technique: str) -> ControllerConfig:
         return dict(self.controllers)[technique]

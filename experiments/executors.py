@@ -91,8 +91,12 @@ def _run_pool(
         running: set[Future[R]] = {pool.submit(trial_fn, job) for job in jobs}
         while running:
             complete, running = wait(running, return_when=FIRST_COMPLETED)
+            failed = [fut for fut in complete if fut.exception() is not None]
             for fut in complete:
-                finished(fut.result())  # a failed trial raises here; the finished ones are already saved
+                if fut.exception() is None:
+                    finished(fut.result())  # saved before any failure of the same batch is raised
+            if failed:
+                failed[0].result()  # a failed trial raises here; the finished ones are already saved
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 

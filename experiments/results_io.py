@@ -223,7 +223,8 @@ def read_trials(path: Path) -> TrialsTable:
         rows.append(TrialRow.from_cells(header, cells))
     keys = [r.key for r in rows]
     if len(set(keys)) != len(keys):
-        raise ResultsFormatError(f"{path}: a trial appears twice")
+        twice = next(k for k in keys if keys.count(k) > 1)
+        raise ResultsFormatError(f"{path}: trial {tuple(twice)} appears twice")
     return TrialsTable(header, tuple(rows))
 
 
@@ -243,7 +244,7 @@ def read_series(path: Path) -> dict[TrialKey, TrialSeries]:
         return {}
     records = _read_whole_rows(path)
     if records and tuple(records[0]) != SERIES_COLUMNS:
-        raise ResultsFormatError(f"{path}: unexpected header")
+        raise ResultsFormatError(f"{path}: unexpected header {records[0]!r}; expected {list(SERIES_COLUMNS)}")
     parts: dict[TrialKey, dict[str, np.ndarray]] = {}
     for cells in records[1:]:
         if len(cells) != len(SERIES_COLUMNS) or cells[3] not in SERIES_NAMES:

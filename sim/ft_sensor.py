@@ -53,10 +53,17 @@ class FtSensor:
         self._resolution = np.array([cfg.force_resolution_N] * 3 + [cfg.torque_resolution_Nm] * 3)
         self._held = np.zeros(6)
         self._t_sample_s = -np.inf
+        self._n_last = -1  # index of the last sample on the sensor's own clock (k / rate_Hz)
 
     def read(self, data: mujoco.MjData, t_s: float) -> tuple[np.ndarray, float]:
-        """(w_sensor (6,) [N, N·m] in the sensor frame, time stamp of that sample [s])."""
-        if t_s - self._t_sample_s >= self._period_s - 1e-9:
+        """(w_sensor (6,) [N, N·m] in the sensor frame, time stamp of that sample [s]).
+
+        The sensor samples on its own 100 Hz grid; a read returns the newest sample taken by then (the
+        sample is taken at the first read after its grid time, so the controller sees it at most one
+        control period late). The wrench is MuJoCo's from the last physics step (about 1 ms old)."""
+        n = int(np.floor(t_s / self._period_s + 1e-6))
+        if n > self._n_last:
+            self._n_last = n
             ideal = -np.concatenate([data.sensordata[self._adr_f : self._adr_f + 3], data.sensordata[self._adr_t : self._adr_t + 3]])
             noisy = ideal + self._bias + self._rng.normal(0.0, 1.0, 6) * self._noise_std
             self._held = np.round(noisy / self._resolution) * self._resolution

@@ -27,7 +27,7 @@ from sim.plant import Plant, PlantState
 class LoopLimits:
     """When the loop declares a fault or gives up."""
 
-    max_sensor_force_N: float = 300.0  # FT300 range: beyond it the sensor saturates
+    max_sensor_force_N: float = 300.0  # FT300 range, per axis: beyond it the sensor saturates
     joint_limit_tol_rad: float = 0.005  # a joint this far beyond its range has hit the stop
     timeout_margin_s: float = 5.0  # hard stop after the operator's own time limit
 
@@ -67,7 +67,7 @@ def plant_fault(plant: Plant, w_sensor: np.ndarray, limits: LoopLimits) -> str:
         return "nonfinite_state"
     if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
         return "joint_limit"
-    if np.linalg.norm(w_sensor[:3]) > limits.max_sensor_force_N:
+    if max(abs(w_sensor[0]), abs(w_sensor[1]), abs(w_sensor[2])) > limits.max_sensor_force_N:
         return "excessive_force"
     return ""
 

@@ -24,8 +24,8 @@ class SimConfig:
     tare_s: float = 0.1  # hands off: the controller averages this much sensor data to tare
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.tare_s) and 0.0 < self.tare_s <= 2.0):
-            raise SimConfigError(f"sim.tare_s={self.tare_s!r} must be in (0, 2] s")
+        if not (np.isfinite(self.tare_s) and self.plant.period_s <= self.tare_s <= 2.0):
+            raise SimConfigError(f"sim.tare_s={self.tare_s!r} must be in [{self.plant.period_s}, 2] s (at least one period)")
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,10 @@ def run_trial(spec: TrialSpec, hooks: tuple[Hook, ...] = ()) -> TrialResult:
     """Run one trial: place the robot at the task's start, tare hands-off, then close the loop."""
     from human_model.operator import Operator
 
+    if spec.controller.period_s != spec.sim.plant.period_s:
+        raise SimConfigError(
+            f"controller period_s={spec.controller.period_s} must equal sim.plant.period_s={spec.sim.plant.period_s}"
+        )
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, 0x5E5]))
     plant = _plant(spec.sim.plant)
     task = spec.task

@@ -338,3 +338,12 @@ def test_campaign_on_a_local_ray_cluster_writes_the_same_files_as_local_workers(
     assert on_ray.rows == local.rows and on_ray.n_run == len(local.rows) == 4
     for name in (TRIALS_FILE, SERIES_FILE):
         assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
+
+
+def test_a_controller_period_other_than_the_plants_is_a_config_error():
+    from controller.config import ControllerConfig
+
+    cfg = CampaignConfig()
+    controllers = tuple((name, ControllerConfig(period_s=0.002) if name == "VAF" else c) for name, c in cfg.controllers)
+    with pytest.raises(ExperimentConfigError, match=r"controllers.VAF.period_s=0.002 must equal sim.plant.period_s=0.004"):
+        CampaignConfig(controllers=controllers)

@@ -130,10 +130,11 @@ def test_ft_sensor_convention_noise_quantisation_and_sample_and_hold(plant, kin)
         stamps.append(ts)
         plant.advance(kin.home_q_rad, np.zeros(6), f_hand)
     readings, stamps = np.array(readings), np.array(stamps)
-    # 100 Hz: a new sample every 10 ms (every 2-3 periods of 4 ms), held in between
+    # 100 Hz: a new sample every 10 ms on average (every 2 or 3 periods of 4 ms), held in between
     new = np.flatnonzero(np.diff(stamps) > 0)
-    assert np.all(np.diff(stamps[new + 1]) >= 0.010 - 1e-9)
-    assert np.all(np.diff(stamps[new + 1]) <= 0.012 + 1e-9)
+    gaps = np.diff(stamps[new + 1])
+    assert set(np.round(gaps * 1000).astype(int)) == {8, 12}
+    assert len(new) + 1 == 200  # 500 periods = 2 s: 200 samples
     same = np.flatnonzero(np.diff(stamps) == 0)
     np.testing.assert_array_equal(readings[same], readings[same + 1])
     # quantised to 0.01 N
@@ -229,3 +230,26 @@ def test_letting_go_at_the_time_limit_is_a_timeout(plant, kin):
     plant.reset(q0)
     out = run_loop(plant, sensor, Hold(q0), ConstantPush([1.0, 0, 0], release_s=0.196), time_limit_s=0.2)
     assert out.end == "released"
+
+
+def test_a_controller_period_other_than_the_plants_is_refused(kin):
+    from controller.config import ControllerConfig
+    from human_model.population import Population
+    from human_model.task import Task
+    from sim.trial import SimConfig, TrialSpec, run_trial
+
+    task = Task((0.10, -0.50, 0.45), (0.10, 0.50, 0.45), time_limit_s=1.0)
+    spec = TrialSpec(ControllerConfig(period_s=0.002), Population(1, 0).volunteers[0], task, 0)
+    with pytest.raises(SimConfigError, match="period_s=0.002 must equal sim.plant.period_s=0.004"):
+        run_trial(spec)
+    with pytest.raises(SimConfigError, match="tare_s=0.001"):
+        SimConfig(tare_s=0.001)
+
+
+def test_excessive_force_is_judged_per_axis_like_the_sensor_range(plant, kin):
+    from sim.loop import plant_fault
+
+    plant.reset(kin.home_q_rad)
+    limits = LoopLimits()
+    assert plant_fault(plant, np.array([200.0, 0.0, 230.0, 0, 0, 0]), limits) == ""  # |f| = 305 N, axes in range
+    assert plant_fault(plant, np.array([0.0, -301.0, 0.0, 0, 0, 0]), limits) == "excessive_force"
