@@ -183,6 +183,7 @@ class AxisQp:
         self._function = function  # keeps the buffer's Function alive
         self._warm_start = cfg.solver in _WARM_STARTED
         self._v1_last = (1.0, 0.0, 0.0)  # returned when r is unusable before any good axis
+        self.fail_solves = False  # fault injection: every solve reports "fallback_solver_failed"
 
     def reset(self) -> None:
         """Forget the previous task: no warm start from it, and the fallback axis back to world x."""
@@ -215,6 +216,8 @@ class AxisQp:
         if not (float(np.abs(self._p).max()) < _INPUT_MAX and r_norm > _R_MIN):  # False for NaN too
             return self._fallback("fallback_bad_input", (), t0)
         try:
+            if self.fail_solves:
+                raise RuntimeError("injected solver failure")
             self._eval()
         except RuntimeError:  # CasADi raises on ill-posed data; never let it reach the loop
             return self._fallback("fallback_solver_failed", (), t0)

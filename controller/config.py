@@ -12,20 +12,25 @@ import math
 import tomllib
 import types
 import typing
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
+import numpy as np
 import tomli_w
 
 from controller.axis_qp import AxisQpConfig
 from controller.errors import ConfigError
 from controller.joint_refs import JointRefConfig
+from controller.robot_limits import joint_limits
 
 T = TypeVar("T")
 
 PRESETS = ("IAF-L", "IAF-M", "IAF-H", "VAF")
+SPEED_HAND_GUIDING_M_S = 0.25  # ISO/TS 15066 hand guiding: the project's default speed cap [m/s]
+SPEED_CAP_MAX_M_S = 1.0  # the largest speed cap the configuration accepts [m/s]
 _IAF_PRESETS = {"IAF-L": (10.0, 100.0), "IAF-M": (25.0, 250.0), "IAF-H": (40.0, 400.0)}  # (m [kg], d [N·s/m])
 
 
@@ -135,7 +140,8 @@ class VafConfig:
 class SafetyConfig:
     """Limits on the reference (controller/safety.py)."""
 
-    speed_max_m_s: float = 0.25  # Cartesian speed cap on the grip reference [m/s]
+    speed_max_m_s: float = SPEED_HAND_GUIDING_M_S  # cap on the commanded grip speed, (0, 1] [m/s]
+    speed_approach_s: float = 0.05  # time constant with which the commanded speed may approach the cap [s]
     force_limit_N: float = 150.0  # |f| above this stops motion (latched) [N]
     force_release_N: float = 10.0  # the latch clears once |f| drops below this [N]
     boundary_decel_m_s2: float = 5.0  # braking toward a workspace boundary (0.25 m/s stops in 6 mm) [m/s²]
@@ -145,10 +151,27 @@ class SafetyConfig:
     keepout_cylinder: bool = True  # keep the grip reference out of a vertical cylinder (the column)
     cylinder_center_xy_m: tuple[float, float] = (0.0, 0.0)
     cylinder_radius_m: float = 0.15
+    reach_sphere: bool = True  # keep the wrist centre within reach_radius_m of the shoulder (J2): off the stretched arm
+    reach_radius_m: float = 0.70  # the IRB140's wrist centre stretches out at 0.74-0.77 m [m]
+    joint_limit_tol_rad: float = 0.01  # a measured joint this far beyond its range is a STATE_RANGE fault [rad]
+    joint_speed_tol: float = 1.5  # a measured joint speed above this times its limit is a STATE_RANGE fault
+    tracking_error_max_rad: float = 0.3  # measured q this far from the reference (any joint): TRACKING fault [rad]
+    clock_max_gap_s: float = 0.05  # a measurement time more than this after the previous one: CLOCK fault [s]
 
     def __post_init__(self) -> None:
-        for name in ("speed_max_m_s", "force_limit_N", "force_release_N", "boundary_decel_m_s2", "cylinder_radius_m"):
+        for name in ("speed_max_m_s", "force_limit_N", "force_release_N", "boundary_decel_m_s2", "cylinder_radius_m",
+                     "reach_radius_m", "speed_approach_s", "joint_limit_tol_rad", "tracking_error_max_rad", "clock_max_gap_s"):
             check_positive(name, getattr(self, name))
+        if not self.speed_max_m_s <= SPEED_CAP_MAX_M_S:
+            raise ConfigError(f"speed_max_m_s={self.speed_max_m_s!r} must be in (0, {SPEED_CAP_MAX_M_S}] m/s")
+        if self.speed_max_m_s > SPEED_HAND_GUIDING_M_S:
+            warnings.warn(
+                f"safety.speed_max_m_s={self.speed_max_m_s} is above {SPEED_HAND_GUIDING_M_S} m/s, the hand-guiding "
+                "speed this project assumes (ISO/TS 15066); check your risk assessment",
+                stacklevel=2,
+            )
+        if not (math.isfinite(self.joint_speed_tol) and self.joint_speed_tol >= 1.0):
+            raise ConfigError(f"joint_speed_tol={self.joint_speed_tol!r} must be a finite number >= 1")
         check_less("force_release_N", self.force_release_N, "force_limit_N", self.force_limit_N)
         for name, n in (("box_min_m", 3), ("box_max_m", 3), ("cylinder_center_xy_m", 2)):
             value = getattr(self, name)
@@ -184,6 +207,25 @@ class ControllerConfig:
         qp_planar = getattr(self.qp, "planar", self.admittance.planar)
         if qp_planar != self.admittance.planar:
             raise ConfigError(f"qp.planar={qp_planar!r} must equal admittance.planar={self.admittance.planar!r}")
+        for name, value in (("qp.horizon_s", self.qp.horizon_s), ("safety.clock_max_gap_s", self.safety.clock_max_gap_s)):
+            if not value >= self.period_s:
+                raise ConfigError(f"{name}={value!r} must be >= period_s={self.period_s!r} [s]")
+        self._check_joint_settings()
+
+    def _check_joint_settings(self) -> None:
+        """Joint-space settings against the robot model's limits (what the solvers would refuse later)."""
+        lim = joint_limits()
+        half_range = float(np.min(lim.q_max_rad - lim.q_min_rad)) / 2.0
+        for name, value in (("joint_refs.margin_rad", self.joint_refs.margin_rad), ("qp.margin_rad", self.qp.margin_rad)):
+            if not value < half_range:
+                raise ConfigError(f"{name}={value!r} must be in [0, {half_range:.4f}) rad: half the narrowest joint range")
+        jr = self.joint_refs
+        b_min = float(np.max(jr.speed_scale**2 * lim.qd_max_rad_s * jr.accel_time_s / 2.0))
+        if not jr.brake_distance_rad >= b_min:
+            raise ConfigError(
+                f"joint_refs.brake_distance_rad={jr.brake_distance_rad!r} must be >= {b_min:.4f} rad: the fastest joint "
+                f"cannot stop within it (joint_refs.accel_time_s={jr.accel_time_s}, speed_scale={jr.speed_scale})"
+            )
 
     @classmethod
     def preset(cls, name: str) -> ControllerConfig:

@@ -1,20 +1,35 @@
 """The hand-guiding controller: one `step` per 4 ms period, measurement in, joint references out.
 
 Per period:
-1. check the reading (finite, in range, fresh), the joint state (finite) and the clock;
+1. check the measurement: every field the right shape and type (else MALFORMED), the clock (CLOCK), the
+   reading (finite, in range, fresh, not from the future), the joint state (finite, within the joint
+   limits and speeds, close to the reference: STATE_NONFINITE, STATE_RANGE, TRACKING);
 2. kinematics at the measured q (sensor orientation, grip position p_e, Jacobian for the QP);
 3. force preprocessing (force.py) and the latched force limit (safety.py);
 4. any fault: hold (q_ref unchanged, zero joint speed, filter velocity zeroed), report it;
 5. parameter law (vaf.py: constant for the IAF presets, or the VAF) -> m, d;
 6. admittance filter (admittance.py) -> Cartesian velocity of the grip;
-7. workspace boundaries and speed cap at the reference pose p_ref = FK(q_ref) (safety.py);
-8. joint references (joint_refs.py) integrate q_ref. Whenever a limit acted (speed cap, workspace,
-   joint limits), the filter's state becomes the velocity actually commanded, so no limit winds
-   the filter up (releasing the handle stops the robot at once). Otherwise the state is left
-   alone: the joint references' damped least squares realise v only to ~1e-3 (relative), and
-   feeding that back every period would slow the steady speed f/d by ~2 % (measured, IAF-L).
-The controller keeps its own q_ref (initialised from the measured q at reset) and integrates it,
+7. workspace boundaries (box, column, reach) and speed cap at the reference pose p_ref = FK(q_ref) (safety.py);
+8. joint references (joint_refs.py) integrate q_ref;
+9. the speed guard: the commanded grip motion itself, chord |FK(q_ref_next) - FK(q_ref)| / T and tangent
+   |J_p(q_ref) qd_ref|, may not exceed the speed cap. The joint references' acceleration bounds (braking
+   at a joint limit, near full reach or a singularity) can force joint motion the Cartesian cap of step 7
+   never saw; then the whole joint step is scaled down until both speeds are within the cap (the cap wins
+   over joint braking) and `Diagnostics.speed_guarded` reports it.
+Whenever a limit acted (speed cap, workspace, joint limits, speed guard), the filter's state becomes the
+velocity actually commanded, so no limit winds the filter up (releasing the handle stops the robot at
+once). Otherwise the state is left alone: the joint references' damped least squares realise v only to
+~1e-3 (relative), and feeding that back every period would slow the steady speed f/d by ~2 % (measured,
+IAF-L). The controller keeps its own q_ref (initialised from the measured q at reset) and integrates it,
 as a position-controlled industrial robot expects; the VAF sees the measured p_e.
+
+Clock policy: each period's time is compared with the previous period's. A step outside
+(0, safety.clock_max_gap_s] (backwards, repeated, a jump forward, NaN or inf) is a CLOCK fault for that
+period only: the next period compares with this one (finite times only), so after a one-off glitch the
+controller re-synchronises within two periods, and a clock that really jumped is followed after one.
+The admittance filter always integrates over the configured period T, never over the measured time step.
+
+`step` never raises for a bad measurement: whatever is wrong with it is a fault flag and a hold.
 """
 
 from __future__ import annotations
@@ -28,13 +43,16 @@ from controller.axis_qp import AxisQp
 from controller.config import ControllerConfig
 from controller.errors import ControllerError, StateError
 from controller.force import ForcePreprocessor
-from controller.joint_refs import JointReferenceGenerator
-from controller.kinematics import Kinematics
+from controller.joint_refs import JointReferenceGenerator, JointRefResult
+from controller.kinematics import Kinematics, KinematicState
 from controller.safety import Safety
 from controller.types import Command, Diagnostics, Fault, Measurement, StepResult
 from controller.vaf import ConstantLaw, LawOutput, ParameterLaw, VariableAdmittanceLaw
 
-_SENSOR_FAULTS = Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE
+_SENSOR_FAULTS = Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE | Fault.SENSOR_TIME
+_GUARD_ITERATIONS = 8  # speed guard: rescaling attempts before it gives up and stands still
+_GUARD_SHRINK = 1e-6  # speed guard: aim this fraction below the cap
+_REAL_KINDS = "iuf"  # numpy dtype kinds a measurement array may have (not bool, complex, object, str)
 
 
 class AdmittanceController:
@@ -52,6 +70,7 @@ class AdmittanceController:
         self._joint_refs = JointReferenceGenerator(config.joint_refs, *limits, T)
         adm = config.admittance
         self._law: ParameterLaw
+        self._axis_qp: AxisQp | None = None
         if law is not None:
             self._law = law
         elif adm.law == "constant":
@@ -61,12 +80,19 @@ class AdmittanceController:
                 self._law = ConstantLaw(adm.m_kg, adm.d_Ns_per_m, adm.m_kg, adm.d_Ns_per_m)
         else:
             qp = AxisQp(config.qp, *limits, T) if config.vaf.constraint_qp else None
+            self._axis_qp = qp
             self._law = VariableAdmittanceLaw(
                 config.vaf, adm.planar, adm.m_z_kg, adm.d_z_Ns_per_m, config.force.deadband_N, T, qp
             )
         self._q_ref: np.ndarray | None = None
         self._goal = np.zeros(3)
         self._t_prev_s = -math.inf
+        self._first_step = True  # the next step is the first after reset
+        self._t_last_step_s = -math.inf  # time of the last step that commanded motion or held
+        sc = config.safety
+        self._q_lo_tol = kinematics.q_min_rad - sc.joint_limit_tol_rad
+        self._q_hi_tol = kinematics.q_max_rad + sc.joint_limit_tol_rad
+        self._qd_tol = kinematics.qd_max_rad_s * sc.joint_speed_tol
         self._p_e = np.zeros(3)
         self._f = np.zeros(3)
         self._law_out: LawOutput = self._law.last
@@ -87,20 +113,37 @@ class AdmittanceController:
         """The parameter law (e.g. for the VAF's ellipsoid axes)."""
         return self._law
 
-    def reset(self, q_rad: np.ndarray, goal_world: np.ndarray, t_s: float) -> None:
-        """Start a task at the measured q toward goal_world; clears the filter and latched faults."""
+    def reset(self, q_rad: np.ndarray, goal_world: np.ndarray, t_s: float, fresh: bool = False) -> None:
+        """Start a task toward goal_world at time t_s; clears the filter and latched faults.
+
+        The reference never jumps: if the controller is live (it stepped within safety.clock_max_gap_s before
+        t_s and the measured q is within the tracking limit of its reference), the task starts from the last
+        commanded reference and the joints brake from their last speeds (at the acceleration limit, within
+        the speed cap). Otherwise, or with `fresh=True` (the robot was placed there, e.g. a simulation that
+        reset its plant), it starts at the measured q_rad. Raises ControllerError for non-finite arguments."""
         q = _finite_vector("q_rad", q_rad, 6)
         goal = _finite_vector("goal_world", goal_world, 3)
+        if not (isinstance(t_s, int | float | np.floating) and not isinstance(t_s, bool) and math.isfinite(t_s)):
+            raise ControllerError(f"t_s={t_s!r} must be a finite time [s]")
+        t_s = float(t_s)
+        live = (
+            not fresh
+            and self._q_ref is not None
+            and 0.0 <= t_s - self._t_last_step_s <= self.config.safety.clock_max_gap_s
+            and float(np.max(np.abs(q - self._q_ref))) <= self.config.safety.tracking_error_max_rad
+        )
+        if not live:
+            self._q_ref = q
+            self._joint_refs.reset()
         kin = self.kin.compute(q)
-        self._q_ref = q
         self._goal = goal
-        self._t_prev_s = math.nextafter(float(t_s), -math.inf)  # the first step may carry the reset's time
+        self._t_prev_s = math.nextafter(t_s, -math.inf)  # the first step may carry the reset's time
+        self._first_step = True
         self._p_e = kin.p_world_grip
         self._f = np.zeros(3)
         self._filter.set_velocity((0.0, 0.0, 0.0))
         self._force.reset()
         self._safety.reset()
-        self._joint_refs.reset()
         self._law.reset(kin.p_world_grip, goal)
         self._law_out = self._law.last
 
@@ -114,52 +157,108 @@ class AdmittanceController:
     def tare(self, w_sensor: np.ndarray, q_rad: np.ndarray) -> None:
         """Remove the sensor bias from a hands-off reading taken at joint angles q_rad."""
         kin = self.kin.compute(_finite_vector("q_rad", q_rad, 6))
-        self._force.tare(np.asarray(w_sensor, dtype=float), kin.R_world_sensor)
+        self._force.tare(_finite_vector("w_sensor", w_sensor, 6), kin.R_world_sensor)
 
     def step(self, meas: Measurement) -> StepResult:
         """One control period."""
         if self._q_ref is None:
             raise StateError("call reset(q_rad, goal_world, t_s) before step()")
-        faults = self._force.check(meas.w_sensor, meas.t_s - meas.t_sample_s)
-        if not all(map(math.isfinite, meas.q_rad.tolist() + meas.qd_rad_s.tolist())):
-            faults |= Fault.STATE_NONFINITE
-        if meas.t_s > self._t_prev_s:
-            self._t_prev_s = meas.t_s
-        else:
-            faults |= Fault.CLOCK
+        parsed = _parse(meas)
+        if parsed is None:
+            return self._hold(self._t_prev_s, Fault.MALFORMED)
+        t_s, w, t_sample_s, q, qd = parsed
+        faults = self._clock(t_s)
+        faults |= self._force.check(w, t_s - t_sample_s)
+        faults |= self._check_state(q, qd)
 
         kin = None
-        if not faults & Fault.STATE_NONFINITE:
-            kin = self.kin.compute(meas.q_rad)
+        if not faults & (Fault.STATE_NONFINITE | Fault.STATE_RANGE):
+            kin = self.kin.compute(q)
             self._p_e = kin.p_world_grip
         if kin is not None and not faults & _SENSOR_FAULTS:
-            sample = self._force.update(meas.w_sensor, kin.R_world_sensor)
+            sample = self._force.update(w, kin.R_world_sensor)
             self._f = sample.f_world_N
             if self._safety.force_fault(math.hypot(*sample.f_raw_world_N.tolist())):
                 faults |= Fault.FORCE_LIMIT
         elif self._safety.force_latched:
             faults |= Fault.FORCE_LIMIT
         if faults or kin is None:
-            return self._hold(meas.t_s, faults)
+            return self._hold(t_s, faults)
 
-        law = self._law.update(self._f, self._filter.velocity, meas.q_rad, kin)
+        law = self._law.update(self._f, self._filter.velocity, q, kin)
         if not (0.0 < law.m_xy_kg < math.inf and 0.0 < law.d_xy_Ns_per_m < math.inf
                 and 0.0 < law.m_z_kg < math.inf and 0.0 < law.d_z_Ns_per_m < math.inf):  # e.g. an injected law
-            return self._hold(meas.t_s, Fault.BAD_PARAMETERS)
+            return self._hold(t_s, Fault.BAD_PARAMETERS)
         self._law_out = law
         v = self._filter.step(self._f, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
         kin_ref = self.kin.compute(self._q_ref)
-        safe = self._safety.limit_velocity(tuple(kin_ref.p_world_grip.tolist()), v)
+        safe = self._safety.limit_velocity(
+            tuple(kin_ref.p_world_grip.tolist()), v, tuple(kin_ref.p_world_wrist.tolist()),
+            tuple(kin_ref.p_world_shoulder.tolist()),
+        )  # fmt: skip
         out = self._joint_refs.step(self._q_ref, kin_ref.J_grip, np.array(safe.v_m_s))
+        out, guarded = self._speed_guard(kin_ref, out)
         if out.limited:
             self._filter.set_velocity(out.v_achieved_m_s)
         elif safe.speed_capped or safe.workspace_clipped:
             self._filter.set_velocity(safe.v_m_s)
         self._q_ref = out.q_ref_next_rad
+        self._t_last_step_s = t_s
         diag = self._diagnostics(
-            meas.t_s, out.v_achieved_m_s, law, faults, False, safe.speed_capped, safe.workspace_clipped, out.limited
-        )
+            t_s, out.v_achieved_m_s, law, faults, False, safe.speed_capped, safe.workspace_clipped, out.limited,
+            out.status, guarded,
+        )  # fmt: skip
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
+
+    def inject_solver_failure(self, axis_qp: bool = False, joint_refs: bool = False) -> None:
+        """Fault injection (tests, `vaf faults`): until called again, every axis-QP and/or joint-reference solve
+        counts as failed, exactly as a real solver failure would (fallback axis; joints brake)."""
+        if self._axis_qp is not None:
+            self._axis_qp.fail_solves = bool(axis_qp)
+        self._joint_refs.fail_solves = bool(joint_refs)
+
+    def _clock(self, t_s: float) -> Fault:
+        """CLOCK unless 0 < t - t_prev <= clock_max_gap_s (the first step after reset: any t >= the reset's)."""
+        dt = t_s - self._t_prev_s
+        ok = dt > 0.0 and (dt <= self.config.safety.clock_max_gap_s or self._first_step)
+        if math.isfinite(t_s):
+            self._t_prev_s = t_s
+            self._first_step = False
+        return Fault.NONE if ok and math.isfinite(t_s) else Fault.CLOCK
+
+    def _check_state(self, q: np.ndarray, qd: np.ndarray) -> Fault:
+        """STATE_NONFINITE, STATE_RANGE (beyond a joint limit or speed), TRACKING (far from the reference)."""
+        values = q.tolist() + qd.tolist()
+        if not all(map(math.isfinite, values)):
+            return Fault.STATE_NONFINITE
+        faults = Fault.NONE
+        if (np.any(q < self._q_lo_tol) or np.any(q > self._q_hi_tol)
+                or np.any(np.abs(qd) > self._qd_tol)):  # fmt: skip
+            faults |= Fault.STATE_RANGE
+        if float(np.max(np.abs(q - self._q_ref))) > self.config.safety.tracking_error_max_rad:
+            faults |= Fault.TRACKING
+        return faults
+
+    def _speed_guard(self, kin_ref: KinematicState, out: JointRefResult) -> tuple[JointRefResult, bool]:
+        """Scale the joint step down until the grip's chord and tangent speeds are within the cap."""
+        step_max_m = self.config.safety.speed_max_m_s * self.config.period_s  # largest grip motion per period
+        p_ref = kin_ref.p_world_grip
+        tangent_m = float(np.linalg.norm(out.v_achieved_m_s)) * self.config.period_s  # |J_p qd| T, linear in alpha
+        chord_m = float(np.linalg.norm(self.kin.grip_position(out.q_ref_next_rad) - p_ref))
+        if tangent_m <= step_max_m and chord_m <= step_max_m:
+            return out, False
+        tangent_unit_m = tangent_m  # the tangent step at alpha = 1 (it is linear in alpha)
+        alpha, step_m = 1.0, max(tangent_m, chord_m)
+        for _ in range(_GUARD_ITERATIONS):
+            alpha *= step_max_m / step_m * (1.0 - _GUARD_SHRINK)  # the chord is nearly linear in alpha too
+            q_try = self._q_ref + alpha * (out.q_ref_next_rad - self._q_ref)
+            chord_m = float(np.linalg.norm(self.kin.grip_position(q_try) - p_ref))
+            step_m = max(alpha * tangent_unit_m, chord_m)
+            if step_m <= step_max_m:
+                break
+        else:
+            alpha = 0.0  # no scaled step met the cap (never seen): do not move
+        return self._joint_refs.rescale(alpha), True
 
     def _diagnostics(
         self,
@@ -171,24 +270,63 @@ class AdmittanceController:
         speed_capped: bool,
         workspace_clipped: bool,
         joint_limited: bool,
+        joint_refs_status: str,
+        speed_guarded: bool,
     ) -> Diagnostics:
         return Diagnostics(
             t_s, self._f, v_ref_m_s, self._p_e, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m,
             np.array(law.v1), law.s_bar, law.c, law.qp_status, law.qp_solve_us, law.qp_active, faults, holding,
-            speed_capped, workspace_clipped, joint_limited,
+            speed_capped, workspace_clipped, joint_limited, joint_refs_status, speed_guarded,
         )  # fmt: skip
 
     def _hold(self, t_s: float, faults: Fault) -> StepResult:
         """Zero-velocity hold at the current reference; the last good force and parameters are reported."""
         self._filter.set_velocity((0.0, 0.0, 0.0))
         self._joint_refs.reset()  # restart from rest
+        self._safety.stop()
+        if math.isfinite(t_s):
+            self._t_last_step_s = t_s
         law = self._law_out._replace(qp_status="hold", qp_solve_us=0.0, qp_active=())
-        diag = self._diagnostics(t_s, np.zeros(3), law, faults, True, False, False, False)
+        diag = self._diagnostics(t_s, np.zeros(3), law, faults, True, False, False, False, "hold", False)
         return StepResult(Command(self._q_ref.copy(), np.zeros(6)), diag)
 
 
 def _finite_vector(name: str, value: np.ndarray, n: int) -> np.ndarray:
-    array = np.array(value, dtype=float)
-    if array.shape != (n,) or not np.all(np.isfinite(array)):
-        raise ControllerError(f"{name} must be {n} finite numbers, got {value!r}")
+    array = _real_vector(value, n)
+    if array is None or not np.all(np.isfinite(array)):
+        raise ControllerError(f"{name} must be {n} finite real numbers, got {value!r}")
+    return array
+
+
+def _real_vector(value: object, n: int) -> np.ndarray | None:
+    """A float (n,) copy of `value` (an array or a sequence of real numbers), or None if it is not one."""
+    if type(value) is np.ndarray and value.dtype == np.float64:  # the fast path: what the loop sends
+        return value.copy() if value.shape == (n,) else None
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # e.g. ragged sequences
+        return None
+    if array.shape != (n,) or array.dtype.kind not in _REAL_KINDS:
+        return None
+    return array.astype(float)
+
+
+def _real_time(value: object) -> float | None:
+    """`value` as a float if it is a real number (NaN and inf included: the clock check judges them)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return None
+    return float(value)
+
+
+def _parse(meas: object) -> tuple[float, np.ndarray, float, np.ndarray, np.ndarray] | None:
+    """(t_s, w (6,), t_sample_s, q (6,), qd (6,)) as floats, or None if any field is missing or malformed."""
+    try:
+        t_s, w, t_sample_s, q, qd = meas.t_s, meas.w_sensor, meas.t_sample_s, meas.q_rad, meas.qd_rad_s  # type: ignore[attr-defined]
+    except AttributeError:
+        return None
+    t, t_sample = _real_time(t_s), _real_time(t_sample_s)
+    w6, q6, qd6 = _real_vector(w, 6), _real_vector(q, 6), _real_vector(qd, 6)
+    if t is None or t_sample is None or w6 is None or q6 is None or qd6 is None:
+        return None
+    return t, w6, t_sample, q6, qd6
     return array

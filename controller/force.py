@@ -26,6 +26,7 @@ from controller.errors import SensorError
 from controller.types import Fault
 
 G_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])  # gravity in W, the sim's convention [m/s²]
+_FUTURE_TOL_S = 1e-9  # a sample stamped later than the measurement by more than this is a fault [s]
 
 
 class ForceSample(NamedTuple):
@@ -56,7 +57,12 @@ class ForcePreprocessor:
 
     def tare(self, w_sensor: np.ndarray, R_world_sensor: np.ndarray) -> None:
         """Take the bias from a hands-off reading: bias = F - R_world_sensorᵀ m_handle g_world."""
-        w = np.asarray(w_sensor, dtype=float)
+        try:
+            w = np.asarray(w_sensor, dtype=float)
+        except (TypeError, ValueError):
+            raise SensorError(f"cannot tare on {w_sensor!r}: expected 6 numbers [N, N·m]") from None
+        if w.shape != (6,):
+            raise SensorError(f"cannot tare on a wrench of shape {w.shape}: expected (6,) [N, N·m]")
         fault = self.check(w, age_s=0.0)
         if fault:
             raise SensorError(f"cannot tare on a bad reading ({fault.name}): w_sensor={w.tolist()}")
@@ -64,7 +70,8 @@ class ForcePreprocessor:
         self.reset()
 
     def check(self, w_sensor: np.ndarray, age_s: float) -> Fault:
-        """Fault flags of one reading: non-finite values, outside the sensor range, or too old."""
+        """Fault flags of one (6,) reading of age `age_s` = t - t_sample: non-finite values, outside the sensor
+        range, too old (or a NaN age), or from the future (age < -1 ns: the sensor's clock or stamp is wrong)."""
         fault = Fault.NONE
         values = w_sensor.tolist()
         if len(values) != 6 or not all(map(math.isfinite, values)):
@@ -77,6 +84,8 @@ class ForcePreprocessor:
                 fault |= Fault.SENSOR_RANGE
         if not age_s <= self.cfg.stale_timeout_s:  # also catches a NaN time stamp
             fault |= Fault.SENSOR_STALE
+        elif age_s < -_FUTURE_TOL_S:
+            fault |= Fault.SENSOR_TIME
         return fault
 
     def update(self, w_sensor: np.ndarray, R_world_sensor: np.ndarray) -> ForceSample:

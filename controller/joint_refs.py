@@ -33,6 +33,10 @@ A non-finite v is treated as v = 0 (brake to a stop at the acceleration limit); 
 huge (>= 1e6) J as J = 0 (every joint brakes on its own; v_achieved reported as zeros); a solver
 failure brakes too; |v| above 10 m/s is scaled down to 10 m/s. All but the last set `limited`.
 A non-finite q_ref repeats the last output at rest (there is nothing else safe to send).
+
+`rescale(alpha)` shrinks the last step toward q_ref (the controller's final speed check, when the grip
+would move faster than the cap: the cap wins over the acceleration bound). Setting `fail_solves` makes
+every solve count as failed (fault injection: what a solver failure does, without needing one).
 """
 
 import math
@@ -84,6 +88,7 @@ class JointRefResult(NamedTuple):
     qd_ref_rad_s: np.ndarray  # (6,)
     v_achieved_m_s: np.ndarray  # (3,) J_p qd, the grip velocity the references realise
     limited: bool  # a bound was active, an input was unusable or the solver failed
+    status: str  # "ok" | "limited" (a bound acted) | "failed" (solver) | "bad_input" | "hold" (q_ref unusable)
 
 
 class JointReferenceGenerator:
@@ -128,6 +133,8 @@ class JointReferenceGenerator:
             self._buffer.set_res(i, memoryview(array))
         self._function = function  # keeps the buffer's Function alive
         self._q_last: np.ndarray | None = None
+        self.fail_solves = False  # fault injection: treat every solve as failed
+        self._status_last = "ok"
 
     def reset(self) -> None:
         """Forget the previous joint speeds (start from rest) and the last output."""
@@ -157,6 +164,8 @@ class JointReferenceGenerator:
             scale = min(1.0, _V_MAX_M_S / v_norm) if v_norm > 0.0 else 1.0
             self._v[:] = (vx * scale, vy * scale, vz * scale)
         try:
+            if self.fail_solves:
+                raise RuntimeError("injected solver failure")
             self._eval()
             # qrqp can report success with an answer outside the box (CasADi's fmax drops NaN).
             solved = (
@@ -178,15 +187,30 @@ class JointReferenceGenerator:
         qd = (q_next - self._q) / self._period_s
         self._qd_prev[:] = qd
         self._q_last = q_next
-        limited = bad_input or not solved or bool(self._info[0] > 0.5)
-        return JointRefResult(q_next, qd, self._J[0:3] @ qd, limited)
+        at_bound = bool(self._info[0] > 0.5) if solved else False
+        status = "failed" if not solved else "bad_input" if bad_input else "limited" if at_bound else "ok"
+        self._status_last = status
+        return JointRefResult(q_next, qd, self._J[0:3] @ qd, status != "ok", status)
+
+    def rescale(self, alpha: float) -> JointRefResult:
+        """The last step scaled by alpha in [0, 1] toward the q_ref it started from (limited; the status kept
+        unless it was "ok", which becomes "limited"). Scaling toward q_ref stays inside every position bound."""
+        if self._q_last is None:
+            raise ControllerError("rescale() needs a previous step()")
+        alpha = min(max(float(alpha), 0.0), 1.0)
+        q_next = self._q + alpha * (self._q_last - self._q)
+        qd = (q_next - self._q) / self._period_s
+        self._qd_prev[:] = qd
+        self._q_last = q_next
+        status = "limited" if self._status_last == "ok" else self._status_last
+        return JointRefResult(q_next, qd, self._J[0:3] @ qd, True, status)
 
     def _hold(self) -> JointRefResult:
         """Non-finite q_ref: repeat the last output at rest."""
         if self._q_last is None:
             raise ControllerError("q_ref_rad is not finite and there is no previous reference to hold")
         self._qd_prev[:] = 0.0
-        return JointRefResult(self._q_last.copy(), np.zeros(_N_JOINTS), np.zeros(3), True)
+        return JointRefResult(self._q_last.copy(), np.zeros(_N_JOINTS), np.zeros(3), True, "hold")
 
 
 def _build(

@@ -36,6 +36,7 @@ class KinematicState(NamedTuple):
     p_world_sensor: np.ndarray  # (3,) m
     R_world_sensor: np.ndarray  # (3, 3)
     p_world_shoulder: np.ndarray  # (3,) m, a point on the J2 axis (centre of the reach sphere)
+    p_world_wrist: np.ndarray  # (3,) m, the wrist centre (J5 origin, where the J4, J5, J6 axes meet)
 
 
 def _quat_wxyz_to_matrix(wxyz: np.ndarray) -> np.ndarray:
@@ -116,9 +117,15 @@ class Kinematics:
 
         self._fid = {s: self.model.getFrameId(s) for s in SITES}
         self._jid_j2 = self.model.getJointId("j2")
+        self._jid_j5 = self.model.getJointId("j5")
         # The mass hanging after the FT sensor: the sensor's own body and everything after it (README step 7).
         ft = next(b for b in root.iter("body") if b.get("name") == "ft300")
         self.handle_mass_kg = float(sum(float(b.find("inertial").get("mass")) for b in ft.iter("body")))
+
+    def grip_position(self, q_rad: np.ndarray) -> np.ndarray:
+        """(3,) grip position [m] at q_rad: forward kinematics of that one frame (no Jacobian; q unchecked)."""
+        pin.forwardKinematics(self.model, self.data, q_rad)
+        return pin.updateFramePlacement(self.model, self.data, self._fid["grip"]).translation.copy()
 
     def frame_pose(self, q_rad: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(p_world_frame (3,), R_world_frame (3, 3)) of a site: 'tool0', 'ft_sensor' or 'grip'."""
@@ -150,6 +157,7 @@ class Kinematics:
             sensor.translation.copy(),
             sensor.rotation.copy(),
             self.data.oMi[self._jid_j2].translation.copy(),
+            self.data.oMi[self._jid_j5].translation.copy(),
         )
 
     def mass_matrix(self, q_rad: np.ndarray) -> np.ndarray:

@@ -7,9 +7,20 @@
   beyond a boundary by at most RECOVER_M is sent back onto it; from further out, motion back
   toward the allowed region is allowed, deeper motion is not. The box is applied last, so it
   wins where it cuts into the cylinder's neighbourhood (the defaults are far apart).
+- Reach: the wrist centre (where the wrist axes meet) may not leave a sphere of `reach_radius_m` around
+  the shoulder (a point on the J2 axis). Near full reach the arm stretches into its elbow singularity,
+  where a small grip speed needs large joint speeds that the joints cannot brake in time; the handle's
+  orientation is held (zero angular velocity), so the wrist centre moves with the grip's velocity and the
+  outward radial part of v is limited like a box face's.
 - Speed cap: |v| <= speed_max, scaling the whole vector (direction kept), applied after the
   boundaries: scaling by a factor in [0, 1] never makes a velocity cross a boundary it did
-  not cross before.
+  not cross before. The cap is approached smoothly: speeding up from the speed allowed last period s_prev,
+  |v| may grow to at most s_prev + (speed_max - s_prev) T / speed_approach_s, a first-order approach
+  with time constant speed_approach_s. A reference that hits the cap at full acceleration (60 N on
+  10 kg is 6 m/s²) makes the robot's servos overshoot it (measured: 0.29 m/s at the grip for a 0.25 m/s
+  cap on the simulated IRB140); approached with a vanishing acceleration, the robot stays under it.
+  Below half the cap the approach allows at least speed_max T / (2 speed_approach_s) per period
+  (2.5 m/s² at the defaults), more than a hand-guiding admittance asks for there.
 - Force limit: |f| > force_limit stops motion; the fault is latched until |f| drops below
   force_release (the operator lets go) or the controller is reset.
 """
@@ -29,6 +40,12 @@ class SafeVelocity(NamedTuple):
     v_m_s: Vec3
     speed_capped: bool
     workspace_clipped: bool
+
+
+def approach_limit(speed_prev_m_s: float, speed_max_m_s: float, period_s: float, approach_s: float) -> float:
+    """Largest speed this period when the last commanded speed was speed_prev (first-order approach to the cap)."""
+    s_prev = min(max(speed_prev_m_s, 0.0), speed_max_m_s)
+    return min(speed_max_m_s, s_prev + (speed_max_m_s - s_prev) * min(period_s / approach_s, 1.0))
 
 
 def cap_speed(v: Vec3, speed_max_m_s: float) -> tuple[Vec3, bool]:
@@ -90,6 +107,30 @@ def clip_to_cylinder(
     return (v[0] + k * nx, v[1] + k * ny, v[2]), True
 
 
+def clip_to_sphere(
+    p: Vec3, v: Vec3, center: Vec3, radius_m: float, period_s: float, decel_m_s2: float
+) -> tuple[Vec3, bool]:
+    """Keep |p - center| <= radius: the outward radial speed is at most allowed(radius - distance).
+
+    Inside the sphere the whole v is scaled down (direction kept), so pushing into the boundary brakes and
+    stops there instead of sliding along it (the radial normal is tilted, and removing only the radial part
+    would turn a horizontal push into a dive). Beyond it, the radial part is replaced (back onto it)."""
+    dx, dy, dz = p[0] - center[0], p[1] - center[1], p[2] - center[2]
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist < 1e-9:
+        return v, False
+    nx, ny, nz = dx / dist, dy / dist, dz / dist
+    v_radial = v[0] * nx + v[1] * ny + v[2] * nz
+    v_radial_max = allowed_speed(radius_m - dist, period_s, decel_m_s2)
+    if v_radial <= v_radial_max:
+        return v, False
+    if v_radial_max >= 0.0:
+        scale = v_radial_max / v_radial  # in [0, 1): v_radial > v_radial_max >= 0
+        return (v[0] * scale, v[1] * scale, v[2] * scale), True
+    k = v_radial_max - v_radial
+    return (v[0] + k * nx, v[1] + k * ny, v[2] + k * nz), True
+
+
 class Safety:
     """The workspace, speed and force limits of one controller."""
 
@@ -97,6 +138,7 @@ class Safety:
         self.cfg = cfg
         self.period_s = period_s
         self._force_latched = False
+        self._speed_prev_m_s = 0.0  # the speed limit_velocity allowed last period [m/s]
 
     @property
     def force_latched(self) -> bool:
@@ -104,6 +146,11 @@ class Safety:
 
     def reset(self) -> None:
         self._force_latched = False
+        self._speed_prev_m_s = 0.0
+
+    def stop(self) -> None:
+        """The reference stopped (a hold): the cap is approached from rest again."""
+        self._speed_prev_m_s = 0.0
 
     def force_fault(self, f_norm_N: float) -> bool:
         """Update the latch with the current |f|; True while motion must stop."""
@@ -113,16 +160,27 @@ class Safety:
             self._force_latched = False
         return self._force_latched
 
-    def limit_velocity(self, p_ref: Vec3, v: Vec3) -> SafeVelocity:
-        """The velocity the reference at p_ref may take this period."""
+    def limit_velocity(
+        self,
+        p_ref: Vec3,
+        v: Vec3,
+        p_wrist: Vec3 | None = None,
+        p_shoulder: Vec3 | None = None,
+    ) -> SafeVelocity:
+        """The velocity the reference at p_ref (wrist centre p_wrist, shoulder p_shoulder) may take this period;
+        the cap is approached from the speed this method allowed last period (see `stop`)."""
         cfg, T = self.cfg, self.period_s
         a = cfg.boundary_decel_m_s2
-        box = cyl = False
+        box = cyl = reach = False
+        if cfg.reach_sphere and p_wrist is not None and p_shoulder is not None:
+            v, reach = clip_to_sphere(p_wrist, v, p_shoulder, cfg.reach_radius_m, T, a)
         if cfg.box:
             v, box = clip_to_box(p_ref, v, cfg.box_min_m, cfg.box_max_m, T, a)
         if cfg.keepout_cylinder:
             v, cyl = clip_to_cylinder(p_ref, v, cfg.cylinder_center_xy_m, cfg.cylinder_radius_m, T, a)
             if cyl and cfg.box:  # the cylinder's outward push may cross a face: the box has the last word
                 v, _ = clip_to_box(p_ref, v, cfg.box_min_m, cfg.box_max_m, T, a)
-        v, capped = cap_speed(v, cfg.speed_max_m_s)
-        return SafeVelocity(v, capped, box or cyl)
+        speed_max = approach_limit(self._speed_prev_m_s, cfg.speed_max_m_s, T, cfg.speed_approach_s)
+        v, capped = cap_speed(v, speed_max)
+        self._speed_prev_m_s = math.hypot(*v)
+        return SafeVelocity(v, capped, box or cyl or reach)

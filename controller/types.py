@@ -9,8 +9,8 @@ import numpy as np
 
 
 class Fault(enum.IntFlag):
-    """Why the controller holds. Sensor and state faults clear by themselves once readings are good
-    again; FORCE_LIMIT is latched until the force is released or `reset` is called."""
+    """Why the controller holds (zero speed at the current reference). Every flag but FORCE_LIMIT clears by
+    itself on the next good period; FORCE_LIMIT is latched until the force is released or `reset` is called."""
 
     NONE = 0
     SENSOR_NONFINITE = enum.auto()  # NaN or inf in the wrench
@@ -20,6 +20,15 @@ class Fault(enum.IntFlag):
     CLOCK = enum.auto()  # the measurement's time did not advance past the previous one
     FORCE_LIMIT = enum.auto()  # the human force exceeded the safety limit (latched)
     BAD_PARAMETERS = enum.auto()  # the parameter law gave a mass or damping that is not finite and > 0
+    MALFORMED = enum.auto()  # a measurement field has the wrong shape or type (e.g. a (5,) wrench)
+    STATE_RANGE = enum.auto()  # the measured joint angles are beyond the joint limits (or speeds beyond theirs)
+    TRACKING = enum.auto()  # the measured joint angles are far from the reference: the robot is not following
+    SENSOR_TIME = enum.auto()  # the sensor sample is stamped after the measurement's time (a future sample)
+
+
+def fault_names(faults: Fault) -> str:
+    """The flags set in `faults`, lower case and joined by '|' (e.g. 'sensor_stale|clock'); '' for none."""
+    return "|".join(f.name.lower() for f in Fault if f and f in faults and f.name)
 
 
 class Measurement(NamedTuple):
@@ -61,6 +70,8 @@ class Diagnostics(NamedTuple):
     speed_capped: bool  # the Cartesian speed cap scaled the velocity down
     workspace_clipped: bool  # a workspace boundary removed a velocity component
     joint_limited: bool  # the joint reference generator could not deliver the velocity
+    joint_refs_status: str  # "ok" | "limited" (a bound acted) | "failed" (solver) | "bad_input" | "hold"
+    speed_guarded: bool  # the final check scaled the joint step down: the grip speed cap won over joint braking
 
 
 class StepResult(NamedTuple):

@@ -5,10 +5,15 @@ One period k, at t = k T:
   2. the operator perceives the true grip position and velocity (it applies its own delays) and returns
      the force its hand applies at the grip;
   3. the FT sensor is read (100 Hz sample-and-hold of the wrench after the previous period's physics);
-  4. the controller turns the measurement into joint references;
-  5. the plant queues them (servo dead time), applies the hand force and steps the physics;
-  6. `after_period` hooks get a `PeriodRecord`; the loop checks for faults and for the end of the trial.
+  4. a fault injector, if any, corrupts what the controller receives (sim/fault_injection.py);
+  5. the controller turns the measurement into joint references;
+  6. the plant queues them (servo dead time), applies the hand force and steps the physics;
+  7. `after_period` hooks get a `PeriodRecord`; the loop checks for faults and for the end of the trial.
 Hooks attach recorders and metrics without touching this loop (dm_control's vocabulary).
+
+The trial ends as a fault when the physics diverged, a joint hit its stop, the physical sensor reading is
+beyond the sensor's range or not finite (one rule: `not |F_i| <= range`, so NaN and inf alike), or the
+controller latched its force stop (the operator pushed beyond the safety limit: the task is over).
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ class PeriodRecord(NamedTuple):
 
 class LoopOutcome(NamedTuple):
     end: str  # "released" | "timeout" (time limit reached, operator let go or not) | "fault"
-    fault: str  # "" unless end == "fault": "nonfinite_state" | "joint_limit" | "excessive_force"
+    fault: str  # "" unless end == "fault": "nonfinite_state" | "joint_limit" | "excessive_force" | "force_limit"
     t_end_s: float
     periods: int
 
@@ -61,13 +66,31 @@ class Hook(Protocol):
     def after_period(self, rec: PeriodRecord) -> None: ...
 
 
+class Injector(Protocol):
+    """Corrupts one trial on purpose (sim/fault_injection.py); every method is called once per period."""
+
+    def measurement(self, k: int, meas: Any) -> Any:
+        """What the controller receives instead of the true measurement `meas` (a controller Measurement)."""
+        ...
+
+    def before_step(self, k: int, t_s: float, controller: Any) -> None:
+        """Just before the controller's step (e.g. switch a solver failure on or off)."""
+        ...
+
+    def after_step(self, k: int, t_s: float, plant: Plant) -> None:
+        """After the plant advanced (e.g. make the physics diverge)."""
+        ...
+
+
 def plant_fault(plant: Plant, w_sensor: np.ndarray, limits: LoopLimits) -> str:
-    """The fault after a period, or "": diverged physics, a joint at its stop, a force beyond the sensor's range."""
+    """The fault after a period, or "": diverged physics, a joint at its stop, a sensor force beyond the sensor's
+    range or not finite (`not <=` is true for NaN as for inf)."""
     if not plant.is_finite():
         return "nonfinite_state"
     if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
         return "joint_limit"
-    if max(abs(w_sensor[0]), abs(w_sensor[1]), abs(w_sensor[2])) > limits.max_sensor_force_N:
+    f_max = limits.max_sensor_force_N
+    if not (abs(w_sensor[0]) <= f_max and abs(w_sensor[1]) <= f_max and abs(w_sensor[2]) <= f_max):
         return "excessive_force"
     return ""
 
@@ -80,10 +103,11 @@ def run_loop(
     time_limit_s: float,
     hooks: tuple[Hook, ...] = (),
     limits: LoopLimits = LoopLimits(),
+    injector: Injector | None = None,
 ) -> LoopOutcome:
     """Run one trial from the plant's current state until release, fault or timeout."""
     # Lazy import keeps sim/ importable for tools that only need the plant.
-    from controller.types import Measurement
+    from controller.types import Fault, Measurement
 
     T = plant.cfg.period_s
     n_max = int(np.ceil((time_limit_s + limits.timeout_margin_s) / T - 1e-9))
@@ -95,12 +119,21 @@ def run_loop(
             h.before_period(k, t)
         out = operator.step(t - t0, state.p_world_grip, state.v_world_grip)
         w, t_sample = sensor.read(plant.data, t)
-        step = controller.step(Measurement(t, w, t_sample, state.q_rad, state.qd_rad_s))
-        rec = PeriodRecord(k, t, state, out, w, t_sample, step)
+        meas = Measurement(t, w, t_sample, state.q_rad, state.qd_rad_s)
+        if injector is not None:
+            meas = injector.measurement(k, meas)
+            injector.before_step(k, t, controller)
+        step = controller.step(meas)
+        rec = PeriodRecord(k, t, state, out, meas.w_sensor, meas.t_sample_s, step)
         state = plant.advance(step.command.q_ref_rad, step.command.qd_ref_rad_s, out.force_world_N)
+        if injector is not None:
+            injector.after_step(k, t, plant)
+            state = plant.state()
         for h in hooks:
             h.after_period(rec)
-        fault = plant_fault(plant, w, limits)
+        fault = plant_fault(plant, w, limits)  # the physical reading, not what an injector made of it
+        if not fault and step.diag.faults & Fault.FORCE_LIMIT:
+            fault = "force_limit"
         if fault:
             return LoopOutcome("fault", fault, t + T - t0, k + 1)
         if out.released:
