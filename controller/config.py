@@ -155,7 +155,9 @@ class SafetyConfig:
     reach_radius_m: float = 0.70  # the IRB140's wrist centre stretches out at 0.74-0.77 m [m]
     joint_limit_tol_rad: float = 0.01  # a measured joint this far beyond its range is a STATE_RANGE fault [rad]
     joint_speed_tol: float = 1.5  # a measured joint speed above this times its limit is a STATE_RANGE fault
-    tracking_error_max_rad: float = 0.3  # measured q this far from the reference (any joint): TRACKING fault [rad]
+    # measured q this far from the reference (any joint) is a TRACKING fault [rad]; the campaign's trials lag by
+    # at most 0.017 rad at 12 ms of plant delay, 0.043 at 40 ms, 0.094 at 100 ms: raise it for longer delays
+    tracking_error_max_rad: float = 0.2
     clock_max_gap_s: float = 0.05  # a measurement time more than this after the previous one: CLOCK fault [s]
 
     def __post_init__(self) -> None:
