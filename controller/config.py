@@ -152,7 +152,10 @@ class SafetyConfig:
     cylinder_center_xy_m: tuple[float, float] = (0.0, 0.0)
     cylinder_radius_m: float = 0.15
     reach_sphere: bool = True  # keep the wrist centre within reach_radius_m of the shoulder (J2): off the stretched arm
-    reach_radius_m: float = 0.70  # the IRB140's wrist centre stretches out at 0.74-0.77 m [m]
+    reach_radius_m: float = 0.72  # the IRB140's wrist centre stretches out at 0.74-0.77 m [m]
+    # braking toward the reach sphere [m/s²]: gentler than the faces (0.25 m/s stops in 16 mm), since near
+    # full reach the joints need large accelerations for a quick stop and the servos then overshoot the cap
+    reach_decel_m_s2: float = 2.0
     joint_limit_tol_rad: float = 0.01  # a measured joint this far beyond its range is a STATE_RANGE fault [rad]
     joint_speed_tol: float = 1.5  # a measured joint speed above this times its limit is a STATE_RANGE fault
     # measured q this far from the reference (any joint) is a TRACKING fault [rad]; the campaign's trials lag by
@@ -162,7 +165,7 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         for name in ("speed_max_m_s", "force_limit_N", "force_release_N", "boundary_decel_m_s2", "cylinder_radius_m",
-                     "reach_radius_m", "speed_approach_s", "joint_limit_tol_rad", "tracking_error_max_rad", "clock_max_gap_s"):
+                     "reach_radius_m", "reach_decel_m_s2", "speed_approach_s", "joint_limit_tol_rad", "tracking_error_max_rad", "clock_max_gap_s"):
             check_positive(name, getattr(self, name))
         if not self.speed_max_m_s <= SPEED_CAP_MAX_M_S:
             raise ConfigError(f"speed_max_m_s={self.speed_max_m_s!r} must be in (0, {SPEED_CAP_MAX_M_S}] m/s")

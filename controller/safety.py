@@ -33,6 +33,7 @@ from typing import NamedTuple
 from controller.config import SafetyConfig
 from controller.min_curvature import Vec3
 
+_SPHERE_MIN_HORIZONTAL = 0.2  # |n_xy| below this: the reach sphere's excess is removed along n itself
 RECOVER_M = 1e-3  # a reference at most this far beyond a boundary is sent back onto it [m]
 
 
@@ -110,11 +111,12 @@ def clip_to_cylinder(
 def clip_to_sphere(
     p: Vec3, v: Vec3, center: Vec3, radius_m: float, period_s: float, decel_m_s2: float
 ) -> tuple[Vec3, bool]:
-    """Keep |p - center| <= radius: the outward radial speed is at most allowed(radius - distance).
+    """Keep |p - center| <= radius: the outward radial speed v.n is at most allowed(radius - distance).
 
-    Inside the sphere the whole v is scaled down (direction kept), so pushing into the boundary brakes and
-    stops there instead of sliding along it (the radial normal is tilted, and removing only the radial part
-    would turn a horizontal push into a dive). Beyond it, the radial part is replaced (back onto it)."""
+    The excess is removed along the HORIZONTAL part n_xy of the normal, v' = v - (v.n - allowed) n_xy/|n_xy|²
+    (then v'.n = allowed exactly), so the reference slides along the boundary horizontally: removing it
+    along n itself would turn a horizontal push into a dive, since n is tilted wherever the wrist is above
+    or below the shoulder. Where n is nearly vertical (|n_xy| < 0.2) the excess is removed along n."""
     dx, dy, dz = p[0] - center[0], p[1] - center[1], p[2] - center[2]
     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     if dist < 1e-9:
@@ -124,11 +126,11 @@ def clip_to_sphere(
     v_radial_max = allowed_speed(radius_m - dist, period_s, decel_m_s2)
     if v_radial <= v_radial_max:
         return v, False
-    if v_radial_max >= 0.0:
-        scale = v_radial_max / v_radial  # in [0, 1): v_radial > v_radial_max >= 0
-        return (v[0] * scale, v[1] * scale, v[2] * scale), True
-    k = v_radial_max - v_radial
-    return (v[0] + k * nx, v[1] + k * ny, v[2] + k * nz), True
+    excess = v_radial - v_radial_max
+    h2 = nx * nx + ny * ny
+    if h2 >= _SPHERE_MIN_HORIZONTAL**2:
+        return (v[0] - excess * nx / h2, v[1] - excess * ny / h2, v[2]), True
+    return (v[0] - excess * nx, v[1] - excess * ny, v[2] - excess * nz), True
 
 
 class Safety:
@@ -173,7 +175,7 @@ class Safety:
         a = cfg.boundary_decel_m_s2
         box = cyl = reach = False
         if cfg.reach_sphere and p_wrist is not None and p_shoulder is not None:
-            v, reach = clip_to_sphere(p_wrist, v, p_shoulder, cfg.reach_radius_m, T, a)
+            v, reach = clip_to_sphere(p_wrist, v, p_shoulder, cfg.reach_radius_m, T, cfg.reach_decel_m_s2)
         if cfg.box:
             v, box = clip_to_box(p_ref, v, cfg.box_min_m, cfg.box_max_m, T, a)
         if cfg.keepout_cylinder:

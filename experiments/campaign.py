@@ -13,16 +13,17 @@ import argparse
 import functools
 import os
 import time
+import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from tqdm import tqdm
 
-from experiments.config_file import CampaignConfig, differences
+from experiments.config_file import CampaignConfig, differences, missing_keys
 from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
-from experiments.arguments import MAX_WORKERS, add_execution_arguments, default_workers, int_in
-from experiments.executors import executor
+from experiments.arguments import MAX_WORKERS, add_execution_arguments, default_workers, int_in, writable_dir
+from experiments.executors import executor, shown_keys
 from experiments.known_goal import MAX_REPS, MAX_VOLUNTEERS, Trial, TrialKey, make_task, population_seed, trial_list
 from experiments.metrics import compute_metrics, normalised_time_profile
 from experiments.results_io import (
@@ -34,7 +35,9 @@ from experiments.results_io import (
     TrialSeries,
     flatten_params,
     read_series,
+    read_text,
     read_trials,
+    same_nan,
     write_series,
     write_trials,
 )
@@ -121,6 +124,7 @@ def simulate_trial(job: TrialJob) -> TrialOutput:
         end,
         outcome.fault,
         flatten_params(spec.volunteer.to_dict()),
+        res.faults,
     )
     series = TrialSeries(
         trial.key,
@@ -137,10 +141,7 @@ def prepare_dir(cfg: CampaignConfig, out_dir: Path) -> None:
     """Create out_dir with config.toml, or check that the one there matches `cfg` (for a resume)."""
     path = out_dir / CONFIG_FILE
     if path.exists():
-        try:
-            existing = CampaignConfig.load(path)
-        except ExperimentConfigError as exc:
-            raise ResumeError(f"cannot resume into {out_dir}: its {CONFIG_FILE} is not usable ({exc})") from None
+        existing = load_complete(path)
         diffs = differences(cfg, existing)
         if diffs:
             shown = "; ".join(diffs[:4]) + ("; ..." if len(diffs) > 4 else "")
@@ -155,6 +156,25 @@ def prepare_dir(cfg: CampaignConfig, out_dir: Path) -> None:
     tmp = path.with_name(CONFIG_FILE + ".tmp")
     tmp.write_text(cfg.dumps(), encoding="utf-8")
     os.replace(tmp, path)
+
+
+def load_complete(path: Path) -> CampaignConfig:
+    """A results folder's own config.toml; ResumeError unless usable and complete (every key of the resolved
+    configuration written out: a truncated file would otherwise resume with defaults for what it lost)."""
+    out_dir = path.parent
+    try:
+        text = read_text(path)
+        data = tomllib.loads(text)
+        existing = CampaignConfig.from_dict(data)
+    except (ResultsFormatError, ExperimentConfigError, tomllib.TOMLDecodeError) as exc:
+        raise ResumeError(f"cannot resume into {out_dir}: its {CONFIG_FILE} is not usable ({exc})") from None
+    missing = missing_keys(data, existing)
+    if missing:
+        raise ResumeError(
+            f"cannot resume into {out_dir}: its {CONFIG_FILE} is incomplete, missing {len(missing)} key(s): "
+            f"{shown_keys(missing)}; choose another --out"
+        )
+    return existing
 
 
 def recover(out_dir: Path, trials: Sequence[Trial]) -> dict[TrialKey, TrialOutput]:
@@ -224,6 +244,9 @@ def run_campaign(
         raise ExperimentConfigError(f"workers={workers!r} must be an integer in [1, {MAX_WORKERS}]")
     t0 = time.perf_counter()
     out_dir = Path(out_dir)
+    executor(backend, address)  # a bad backend or address, before anything is written
+    cfg.check_controllers()  # what only building a controller finds, before config.toml is written
+    writable_dir(out_dir)
     prepare_dir(cfg, out_dir)
     trials = trial_list(cfg.experiment)
     done = recover(out_dir, trials)
@@ -238,6 +261,7 @@ def run_campaign(
     bar = tqdm(total=len(trials), initial=n_resumed, desc="trials", unit="trial", disable=not progress, dynamic_ncols=True)
 
     def finished(out: TrialOutput) -> None:
+        out = out._replace(row=same_nan(out.row))  # a worker's NaN is another object: rows must compare equal
         writer.add(out)
         done[out.row.key] = out
         bar.update(1)

@@ -24,6 +24,7 @@ COMMANDS = (
     ("gym-baselines", "experiments.cmd_gym_baselines"),
     ("unknown-goal", "experiments.cmd_unknown_goal"),
     ("stability", "experiments.cmd_stability"),
+    ("faults", "experiments.cmd_faults"),
 )
 BENCHMARKS = (
     ("sim", "experiments.bench_sim"),
@@ -73,12 +74,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from controller.errors import ConfigError
+    from sim.errors import SimConfigError
+
     args = build_parser().parse_args(argv)
     try:
         return int(args.run(args))
-    except ExperimentError as exc:
-        print(f"vaf {args.command}: error: {exc}", file=sys.stderr)
+    except (ExperimentError, ConfigError, SimConfigError) as exc:  # bad input, wherever it was found
+        print(f"vaf {args.command}: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:  # the file system refused something the checks did not foresee (e.g. a full disk)
+        print(f"vaf {args.command}: error: {' '.join(str(exc).splitlines())}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"vaf {args.command}: interrupted; finished trials are saved, rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED

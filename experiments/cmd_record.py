@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.arguments import int_in
+from experiments.arguments import int_in, writable_file
 from experiments.config_file import CampaignConfig
 from experiments.errors import ExperimentConfigError
 from experiments.known_goal import MAX_VOLUNTEERS, make_task, population_seed, trial_seed
@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every-k", type=int_in(1, MAX_EVERY_K), default=1, metavar="K",
                         help="record every K-th 4 ms period (default 1: all)")
     parser.add_argument("--config", type=Path, metavar="FILE", help="campaign TOML (e.g. a results folder's config.toml)")
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE.rrd", help="recording to write")
+    parser.add_argument("--out", type=Path, required=True, metavar="FILE.rrd", help="recording to write (an existing one is replaced)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,10 +44,11 @@ def run(args: argparse.Namespace) -> int:
         raise ExperimentConfigError(f"--technique {args.technique!r} is not valid; choose one of {', '.join(exp.techniques)}")
     if args.volunteer >= exp.volunteers:
         raise ExperimentConfigError(f"--volunteer {args.volunteer} is out of range; valid: 0 to {exp.volunteers - 1}")
+    cfg.check_controllers()
+    writable_file(args.out)
     seed = args.seed if args.seed is not None else trial_seed(exp.seed, args.volunteer, args.technique, 0)
     volunteer = Population(exp.volunteers, population_seed(exp)).volunteers[args.volunteer]
     spec = TrialSpec(cfg.controller(args.technique), volunteer, make_task(exp), seed, cfg.sim)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     name = f"{args.technique}, volunteer {args.volunteer}, seed {seed}"
     result = record_trial(spec, args.out, args.every_k, name=name)
     o = result.outcome

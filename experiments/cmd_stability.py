@@ -18,8 +18,9 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from controller.config import to_dict
-from experiments.arguments import add_execution_arguments, default_workers, int_in
+from experiments.arguments import add_execution_arguments, default_workers, int_in, writable_dir
 from experiments.executors import run_sweep
+from experiments.fault_report import TrialEvents, count_faults, fault_table
 from experiments.stability import (
     QUICK,
     THESIS_D_NS_PER_M,
@@ -62,7 +63,7 @@ def config_from_args(args: argparse.Namespace) -> StabilityConfig:
 
 def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    out_dir = args.out or (DEFAULT_QUICK_OUT if args.quick else DEFAULT_OUT)
+    out_dir = writable_dir(args.out or (DEFAULT_QUICK_OUT if args.quick else DEFAULT_OUT))
     workers = args.workers or default_workers()
     todo = jobs(cfg)
     print(
@@ -78,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     rec_2hz = analyse(cfg, [r._replace(stable=r.stable_2hz) for r in result.rows])
     write_json(cfg, rec, rec_2hz, out_dir / JSON_FILE)
     plot_map(cfg, result.rows, rec, out_dir / MAP_FILE)
-    (out_dir / SUMMARY_FILE).write_text(render_summary(cfg, rec, rec_2hz), encoding="utf-8")
+    (out_dir / SUMMARY_FILE).write_text(render_summary(cfg, rec, rec_2hz, result.rows), encoding="utf-8")
     print(f"{result.n_run} trial(s) run, {result.n_resumed} already done; {headline(rec)}; see {out_dir / SUMMARY_FILE}", flush=True)
     return 0
 
@@ -163,7 +164,19 @@ def plot_map(cfg: StabilityConfig, rows: Sequence[StabilityRow], rec: Recommenda
     return path
 
 
-def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommendation) -> str:
+def controller_events(cfg: StabilityConfig, rows: Sequence[StabilityRow]) -> list[str]:
+    """The summary's table of controller events per plant delay, with the safety stops among the faults."""
+    counts = [count_faults(f"{n} ({4 * n} ms)", [TrialEvents(r.faults, r.end, r.fault) for r in rows if r.delay_periods == n])
+              for n in cfg.delay_periods]
+    stops = sum(r.safety_stop for r in rows)
+    return [*fault_table(counts, "delay"), "",
+            f"Safety stops (the controller's latched force limit, which ends the trial as the fault force_limit): "
+            f"{stops} of {len(rows)} trials; like every trial that ended as a fault or held after settle_s, they count "
+            "as unstable."]
+
+
+def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommendation,
+                   rows: Sequence[StabilityRow] = ()) -> str:
     def fmt(x: float | None, unit: str) -> str:
         return "—" if x is None else f"{x:.3g} {unit}"
 
@@ -219,6 +232,8 @@ def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommend
         + " (against " + ", ".join(str(p.n_unstable) for p in rec.per_delay) + "). Oscillations whose "
         "fundamental lies below 2 Hz, which long delays produce, are invisible to the 2 Hz band.",
     ]
+    if rows:
+        lines += ["", "## Controller events", "", *controller_events(cfg, rows)]
     lines += ["", f"Figure: {MAP_FILE}. Table: {CSV_FILE} (index = share of force power above the voluntary band). "
               f"Recommendation and configuration: {JSON_FILE}.", ""]
     return "\n".join(lines)

@@ -20,8 +20,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from controller.config import to_dict
-from experiments.arguments import add_execution_arguments, default_workers, int_in
+from experiments.arguments import add_execution_arguments, default_workers, int_in, writable_dir
 from experiments.executors import run_sweep
+from experiments.fault_report import TrialEvents, count_faults, fault_table
 from experiments.results_io import format_value
 from experiments.unknown_goal import (
     MAX_GOALS,
@@ -59,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = UnknownGoalConfig(volunteers=args.volunteers, goals=args.goals, seed=args.seed)
     workers = args.workers or default_workers()
     trials = trial_list(cfg)
+    writable_dir(args.out)
     print(
         f"unknown-goal experiment: {cfg.volunteers} volunteers x {cfg.goals} goals x {len(cfg.conditions)} conditions = "
         f"{len(trials)} trials of up to {cfg.time_limit_s:g} s, seed {cfg.seed}, {workers} worker(s), "
@@ -129,12 +131,17 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
         "time limit). Control condition: the same volunteers, goals and seeds with the operator's haptic steering "
         "off (haptic_gain_rad_per_s = 0 and haptic_weight = 0).",
         "",
-        "| condition | goal | n | mean [cm] | sd [cm] | median [cm] | min-max [cm] | still searching at the limit |",
-        "|---|---|---|---|---|---|---|---|",
+        "| condition | goal | n | mean [cm] | sd [cm] | median [cm] | min-max [cm] | still searching at the limit | "
+        "ended as a fault |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in stats:
         lines.append(f"| {LABELS[s.condition]} | {s.goal_index} | {s.n} | {100 * s.mean_m:.1f} | {100 * s.sd_m:.1f} | "
-                     f"{100 * s.median_m:.1f} | {100 * s.min_m:.1f}-{100 * s.max_m:.1f} | {s.timeouts} |")
+                     f"{100 * s.median_m:.1f} | {100 * s.min_m:.1f}-{100 * s.max_m:.1f} | {s.timeouts} | {s.faults} |")
+    lines += ["", "A trial that ended as a fault counts with the error where the grip stopped.", "",
+              "## Controller events", "",
+              *fault_table([count_faults(LABELS[c], [TrialEvents(r.faults, r.end, r.fault) for r in rows if r.condition == c])
+                            for c in cfg.conditions], "condition")]
     by = {(s.condition, s.goal_index): s for s in stats}
     lines += ["", "## Beside the thesis", "",
               "Thesis (10 real volunteers): mean error already under 10 cm at the first goal, under 4 cm at the third, "

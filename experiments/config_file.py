@@ -3,11 +3,16 @@
 Sections: [experiment] (KnownGoalConfig), [metrics] (MetricsConfig), [controllers.<technique>]
 (controller.config.ControllerConfig; a preset technique's table overrides only the keys it names) and
 [sim] (sim.trial.SimConfig). Missing sections and keys take their defaults; unknown keys are errors.
+Errors name the dotted key (e.g. controllers.VAF.joint_refs.margin_rad). The start and the goal (at the
+start's height) must be above the floor, inside every controller's safety limits and within the robot's
+reach (experiments/geometry.py). A results folder's own config.toml is held to more: `missing_keys`.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -19,6 +24,7 @@ import tomli_w
 from controller.config import PRESETS, ControllerConfig, from_dict, to_dict
 from controller.errors import ConfigError
 from experiments.errors import ExperimentConfigError
+from experiments.geometry import check_grip_point, check_safety_limits
 from experiments.known_goal import KnownGoalConfig
 from experiments.metrics import MetricsConfig
 from sim.trial import SimConfig
@@ -57,6 +63,28 @@ class CampaignConfig:
                 raise ExperimentConfigError(
                     f"controllers.{name}.period_s={ctrl.period_s} must equal sim.plant.period_s={self.sim.plant.period_s}"
                 )
+        exp = self.experiment
+        points = (
+            ("experiment.p_start_world_m", exp.p_start_world_m, exp.p_start_world_m, ""),
+            ("experiment.p_goal_xy_m", exp.p_goal_xy_m, exp.p_goal_world_m, "at the start's height"),
+        )
+        for key, shown, p, where in points:
+            for name, ctrl in self.controllers:
+                check_safety_limits(key, list(shown), p, ctrl.safety, f"controllers.{name}.safety", where)
+            check_grip_point(key, list(shown), p, where)
+
+    def check_controllers(self) -> None:
+        """Build every technique's controller once, as a trial would: ExperimentConfigError naming the dotted key
+        for anything the controller refuses that loading did not catch (call before writing a results folder)."""
+        from controller.controller import AdmittanceController
+        from controller.errors import ControllerError
+
+        kinematics = _kinematics()
+        for name, ctrl in self.controllers:
+            try:
+                AdmittanceController(ctrl, kinematics)
+            except (ControllerError, ValueError) as exc:
+                raise ExperimentConfigError(dotted(f"controllers.{name}: {exc}")) from None
 
     def controller(self, technique: str) -> ControllerConfig:
         return dict(self.controllers)[technique]
@@ -90,7 +118,7 @@ class CampaignConfig:
             sim = from_dict(SimConfig, data.get("sim", {}), "sim")
             controllers = _controllers(data.get("controllers", {}), experiment.techniques)
         except ConfigError as exc:
-            raise ExperimentConfigError(str(exc)) from None
+            raise ExperimentConfigError(dotted(str(exc))) from None
         return cls(experiment, metrics, controllers, sim)
 
     @classmethod
@@ -114,6 +142,13 @@ class CampaignConfig:
         except (OSError, UnicodeDecodeError) as exc:
             raise ExperimentConfigError(f"config file {str(path)!r} cannot be read: {exc}") from None
         return cls.loads(text, str(path))
+
+
+@functools.lru_cache(maxsize=1)
+def _kinematics() -> Any:
+    from controller.kinematics import Kinematics
+
+    return Kinematics()
 
 
 def _controllers(tables: Any, techniques: tuple[str, ...]) -> tuple[tuple[str, ControllerConfig], ...]:
@@ -148,17 +183,45 @@ def _merged(base: dict[str, Any], override: Any, where: str) -> dict[str, Any]:
     return out
 
 
+_WHERE_KEY = re.compile(r"^(?P<where>[A-Za-z_][\w.\-\[\]]*): (?P<key>[A-Za-z_][\w.\[\]]*)=")
+
+
+def dotted(message: str) -> str:
+    """'controllers.VAF: joint_refs.margin_rad=3.0 must ...' -> 'controllers.VAF.joint_refs.margin_rad=3.0 must ...'.
+
+    A key that already repeats the end of its section ('sim.plant: plant.delay_periods=') is joined once."""
+    m = _WHERE_KEY.match(message)
+    if m is None:
+        return message
+    where, key = m["where"].split("."), m["key"].split(".")
+    overlap = next((n for n in range(min(len(where), len(key)), 0, -1) if where[-n:] == key[:n]), 0)
+    return ".".join(where + key[overlap:]) + "=" + message[m.end():]
+
+
+def missing_keys(data: Mapping[str, Any], cfg: CampaignConfig) -> list[str]:
+    """Dotted keys of the resolved configuration `cfg` that the parsed file `data` does not hold (sorted)."""
+    return sorted(_flat(cfg.to_dict()).keys() - _flat(data).keys())
+
+
 def differences(a: CampaignConfig, b: CampaignConfig) -> list[str]:
     """Dotted keys whose values differ between two configurations, with both values."""
     fa, fb = _flat(a.to_dict()), _flat(b.to_dict())
     return [f"{k}: {fa.get(k, '<absent>')!r} vs {fb.get(k, '<absent>')!r}" for k in sorted(fa.keys() | fb.keys()) if fa.get(k) != fb.get(k)]
 
 
-def _flat(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested tables as {dotted key: value}; an array of tables by index (sim.faults[0].kind) with its length."""
     out: dict[str, Any] = {}
     for k, v in d.items():
         if isinstance(v, Mapping):
-            out.update(_flat(v, f"{prefix}{k}."))
+            out.update(flatten(v, f"{prefix}{k}."))
+        elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
+            out[f"{prefix}{k}"] = f"<{len(v)} tables>"
+            for i, x in enumerate(v):
+                out.update(flatten(x, f"{prefix}{k}[{i}]."))
         else:
             out[f"{prefix}{k}"] = v
     return out
+
+
+_flat = flatten

@@ -23,6 +23,7 @@ import io
 import multiprocessing
 import os
 import signal
+import tomllib
 import typing
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from collections.abc import Callable, Hashable, Iterator, Sequence
@@ -32,7 +33,7 @@ from typing import Any, NamedTuple, Protocol, TypeVar
 from tqdm import tqdm
 
 from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
-from experiments.results_io import AppendOnlyCsv, format_value
+from experiments.results_io import AppendOnlyCsv, format_value, parse_float, read_csv_rows, read_text, same_nan
 
 BACKENDS = ("local", "ray")
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -127,7 +128,7 @@ def run_on_ray(
         if address is None:
             ray.init(num_cpus=workers, include_dashboard=False)
         else:
-            ray.init(address=address, runtime_env={"working_dir": str(REPO_ROOT), "excludes": _RAY_EXCLUDES})
+            _connect(ray, address)
     pending: list[Any] = []
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(trial_fn)
@@ -140,6 +141,18 @@ def run_on_ray(
             ray.cancel(ref)
         if started:
             ray.shutdown()
+
+
+def _connect(ray: Any, address: str) -> None:
+    """ray.init at an existing cluster; ExperimentConfigError naming the address if there is none."""
+    try:
+        ray.init(address=address, runtime_env={"working_dir": str(REPO_ROOT), "excludes": _RAY_EXCLUDES})
+    except (ConnectionError, TimeoutError, ValueError, SystemExit) as exc:  # Ray exits when the cluster never answers
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise ExperimentConfigError(
+            f"--address {address!r}: no Ray cluster to connect to ({reason}); valid: the address of a running cluster "
+            "(start one with `ray start --head`), or leave out --address for a local one"
+        ) from None
 
 
 # --- the resumable sweep table -------------------------------------------------------------------
@@ -172,9 +185,8 @@ def run_sweep(
     csv_path = Path(csv_path)
     csv_path.parent.mkdir(parents=True, exist_ok=True)
     config_path = csv_path.with_suffix(".config.toml")
-    if config_path.exists() and config_path.read_text(encoding="utf-8") != config_text:
-        raise ResumeError(f"{csv_path.parent} holds a {csv_path.name} of a different configuration "
-                          f"({config_path.name}); choose another --out")
+    if config_path.exists():
+        check_same_config(config_path, config_text, csv_path.name)
     if csv_path.exists() and not config_path.exists():
         raise ResumeError(f"{csv_path} exists without its {config_path.name}: choose another --out")
     _write_text_atomic(config_path, config_text)
@@ -190,6 +202,7 @@ def run_sweep(
     bar = tqdm(total=len(jobs), initial=n_resumed, unit="trial", disable=not progress, dynamic_ncols=True)
 
     def finished(row: K) -> None:
+        row = same_nan(row)  # a worker's NaN is another object: rows must compare equal
         table.append([format_value(v) for v in row])
         done[row.key] = row
         bar.update(1)
@@ -208,9 +221,7 @@ def read_rows(csv_path: Path, row_type: type[K]) -> list[K]:
     """The whole rows of a sweep table (a partial last line, from a crash, is dropped)."""
     if not csv_path.exists():
         return []
-    text = csv_path.read_text(encoding="utf-8")
-    text = text[: text.rfind("\n") + 1]
-    records = list(csv.reader(io.StringIO(text)))
+    records = read_csv_rows(csv_path)
     if not records:
         return []
     header = _fields(row_type)
@@ -234,7 +245,39 @@ def _parse_bool(text: str) -> bool:
     return text == "true"
 
 
-_PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: float, bool: _parse_bool, str: str}
+_PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: parse_float, bool: _parse_bool, str: str}
+
+
+def check_same_config(config_path: Path, config_text: str, table: str) -> None:
+    """ResumeError unless the sweep's existing <table>.config.toml is complete and equals `config_text`."""
+    try:
+        existing = read_text(config_path)
+    except ResultsFormatError as exc:
+        raise ResumeError(f"cannot resume into {config_path.parent}: {exc}") from None
+    if existing == config_text:
+        return
+    from experiments.config_file import flatten
+
+    requested = flatten(tomllib.loads(config_text))
+    try:
+        found = flatten(tomllib.loads(existing))
+    except tomllib.TOMLDecodeError as exc:
+        raise ResumeError(f"cannot resume into {config_path.parent}: its {config_path.name} is not valid TOML ({exc}); "
+                          "choose another --out") from None
+    missing = sorted(requested.keys() - found.keys())
+    if missing:
+        raise ResumeError(f"cannot resume into {config_path.parent}: its {config_path.name} is incomplete, missing "
+                          f"{len(missing)} key(s): {shown_keys(missing)}; choose another --out")
+    diffs = [f"{k}: {requested.get(k, '<absent>')!r} vs {found.get(k, '<absent>')!r}"
+             for k in sorted(requested.keys() | found.keys()) if requested.get(k) != found.get(k)]
+    if diffs:  # else the same settings, only written differently
+        raise ResumeError(f"{config_path.parent} holds a {table} of a different configuration ({config_path.name}: "
+                          f"requested vs existing: {shown_keys(diffs, 4, '; ')}); choose another --out")
+
+
+def shown_keys(keys: Sequence[str], n: int = 10, sep: str = ", ") -> str:
+    """The first n items joined, with how many more there are."""
+    return sep.join(keys[:n]) + (f"{sep}... ({len(keys) - n} more)" if len(keys) > n else "")
 
 
 def _write_rows(csv_path: Path, header: tuple[str, ...], rows: Sequence[Any]) -> None:

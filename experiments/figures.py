@@ -45,10 +45,14 @@ def box_plots(rows: Sequence[TrialRow], techniques: Sequence[str], out_dir: Path
             ax = fig.add_subplot(1, len(panels), i + 1)
             data = [np.array([getattr(r, field) * scale for r in released if r.technique == t]) for t in techniques]
             shown = [t for t, d in zip(techniques, data) if d.size]
-            bp = ax.boxplot([d for d in data if d.size], tick_labels=shown, patch_artist=True)
-            for patch, t in zip(bp["boxes"], shown):
-                patch.set_facecolor(_colour(t))
-                patch.set_alpha(0.4)
+            if shown:
+                bp = ax.boxplot([d for d in data if d.size], tick_labels=shown, patch_artist=True)
+                for patch, t in zip(bp["boxes"], shown):
+                    patch.set_facecolor(_colour(t))
+                    patch.set_alpha(0.4)
+            else:  # every trial timed out or faulted: say so instead of drawing nothing
+                ax.text(0.5, 0.5, "no released trial", ha="center", va="center", transform=ax.transAxes)
+                ax.set_xticks([])
             ax.set_ylabel(label)
             ax.grid(axis="y", alpha=0.3)
         fig.suptitle(f"as thesis fig. {fig_no} (released trials)")
@@ -76,7 +80,10 @@ def damping_figures(profiles: Sequence[DampingProfile], cfg: CampaignConfig, out
         ax.set_xlabel("normalised time t/T")
         ax.set_ylabel("horizontal damping d [N·s/m]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "no released trial", ha="center", va="center", transform=ax.transAxes)
         ax.set_title(title)
         paths.append(_save(fig, out_dir / name))
     return paths

@@ -2,13 +2,17 @@
 
 A row is written with one `write`, then flushed and fsynced, so after a crash a file holds whole rows
 plus at most one partial last line, which the readers drop. Floats are written with `repr`, which reads
-back to the same float: a resumed campaign's table equals an uninterrupted one.
+back to the same float: a resumed campaign's table equals an uninterrupted one. NaN (e.g. "no fault
+time") is read back as the one `math.nan` object and `same_nan` gives rows from worker processes the
+same object, so rows holding NaN still compare equal (tuple equality checks identity first).
+A file that is not UTF-8 text or not CSV is a ResultsFormatError naming the file.
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -19,6 +23,8 @@ import numpy as np
 from experiments.errors import ResultsFormatError
 from experiments.known_goal import TrialKey
 from experiments.metrics import PROFILE_POINTS
+from sim.fault_tally import COLUMNS as FAULT_COLUMNS
+from sim.fault_tally import NO_FAULTS, FaultSummary
 
 TRIALS_FILE = "trials.csv"
 SERIES_FILE = "series.csv"
@@ -39,6 +45,7 @@ TRIAL_COLUMNS = (
     "reached",
     "end",
     "fault",
+    *FAULT_COLUMNS,  # the controller's events (sim.fault_tally.FaultSummary)
 )
 SERIES_NAMES = ("d_xy_Ns_per_m", "x_m", "y_m")  # per trial: damping and horizontal path on t/T
 SERIES_COLUMNS = ("volunteer", "technique", "rep", "series", *(f"p{i:03d}" for i in range(PROFILE_POINTS)))
@@ -61,6 +68,7 @@ class TrialRow(NamedTuple):
     end: str  # "released" | "timeout" | "fault"
     fault: str  # "" unless end == "fault"
     volunteer_params: tuple[tuple[str, str], ...]  # (column name, value as written)
+    faults: FaultSummary = NO_FAULTS  # controller faults, solver failures, speed-guard events
 
     @property
     def key(self) -> TrialKey:
@@ -70,7 +78,8 @@ class TrialRow(NamedTuple):
         return TRIAL_COLUMNS + tuple(name for name, _ in self.volunteer_params)
 
     def cells(self) -> list[str]:
-        return [format_value(getattr(self, c)) for c in TRIAL_COLUMNS] + [v for _, v in self.volunteer_params]
+        fields = {**self._asdict(), **self.faults._asdict()}
+        return [format_value(fields[c]) for c in TRIAL_COLUMNS] + [v for _, v in self.volunteer_params]
 
     @classmethod
     def from_cells(cls, header: Sequence[str], cells: Sequence[str]) -> TrialRow:
@@ -82,15 +91,16 @@ class TrialRow(NamedTuple):
                 rep=int(rec["rep"]),
                 order=int(rec["order"]),
                 seed=int(rec["seed"]),
-                completion_time_s=float(rec["completion_time_s"]),
-                position_error_m=float(rec["position_error_m"]),
-                path_length_m=float(rec["path_length_m"]),
-                energy_abs_J=float(rec["energy_abs_J"]),
-                energy_net_J=float(rec["energy_net_J"]),
+                completion_time_s=parse_float(rec["completion_time_s"]),
+                position_error_m=parse_float(rec["position_error_m"]),
+                path_length_m=parse_float(rec["path_length_m"]),
+                energy_abs_J=parse_float(rec["energy_abs_J"]),
+                energy_net_J=parse_float(rec["energy_net_J"]),
                 reached=_parse_bool(rec["reached"]),
                 end=rec["end"],
                 fault=rec["fault"],
                 volunteer_params=tuple((c, rec[c]) for c in header[len(TRIAL_COLUMNS) :]),
+                faults=fault_summary_from(rec),
             )
         except (KeyError, ValueError) as exc:
             raise ResultsFormatError(f"bad trials.csv row {list(cells)!r}: {exc}") from None
@@ -137,6 +147,39 @@ def _parse_bool(text: str) -> bool:
     return text == "true"
 
 
+def parse_float(text: str) -> float:
+    """A float cell; NaN as the one `math.nan` object (see the module docstring)."""
+    value = float(text)
+    return math.nan if math.isnan(value) else value
+
+
+def same_nan(row: Any) -> Any:
+    """A NamedTuple row (nested ones too) with every NaN field replaced by the one `math.nan` object."""
+    if not isinstance(row, tuple) or not hasattr(row, "_fields"):
+        return row
+    changes = {}
+    for name, value in zip(row._fields, row):
+        if isinstance(value, float) and math.isnan(value) and value is not math.nan:
+            changes[name] = math.nan
+        elif isinstance(value, tuple) and hasattr(value, "_fields"):
+            fixed = same_nan(value)
+            if fixed is not value:
+                changes[name] = fixed
+    return row._replace(**changes) if changes else row
+
+
+def fault_summary_from(cells: Mapping[str, str]) -> FaultSummary:
+    """The FaultSummary of a table row, from its FAULT_COLUMNS cells (ValueError/KeyError if malformed)."""
+    types = {"controller_fault": str, "controller_fault_t_s": parse_float, "held_s": parse_float}
+    values = {}
+    for name in FAULT_COLUMNS:
+        parse = types.get(name, int)
+        values[name] = parse(cells[name])
+        if parse is int and values[name] < 0:
+            raise ValueError(f"{name}={values[name]} must be a count >= 0")
+    return FaultSummary(**values)
+
+
 def flatten_params(params: Mapping[str, Any], prefix: str = VOLUNTEER_PREFIX) -> tuple[tuple[str, str], ...]:
     """Nested parameters as (column, text) pairs: {'arm': {'k': 1.0}} -> (('vol.arm.k', '1.0'),)."""
     out: list[tuple[str, str]] = []
@@ -159,12 +202,32 @@ def _csv_line(cells: Iterable[str]) -> str:
     return buf.getvalue()
 
 
-def _read_whole_rows(path: Path) -> list[list[str]]:
+def read_text(path: Path) -> str:
+    """A results file's text; ResultsFormatError naming the file if it is not UTF-8 text (e.g. binary garbage)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ResultsFormatError(
+            f"{path}: not a results file written by this code (not UTF-8 text: byte {exc.object[exc.start]:#04x} "
+            f"at offset {exc.start}); move it away or choose another --out"
+        ) from None
+    except OSError as exc:
+        raise ResultsFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if "\x00" in text:
+        raise ResultsFormatError(f"{path}: not a results file written by this code (it holds NUL bytes); "
+                                 "move it away or choose another --out")
+    return text
+
+
+def read_csv_rows(path: Path) -> list[list[str]]:
     """All complete rows of a CSV file written by `AppendOnlyCsv` (a partial last line is dropped)."""
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path)
     if not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
-    return list(csv.reader(io.StringIO(text)))
+    try:
+        return list(csv.reader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise ResultsFormatError(f"{path}: not a CSV file written by this code ({exc})") from None
 
 
 class AppendOnlyCsv:
@@ -210,7 +273,7 @@ def read_trials(path: Path) -> TrialsTable:
     """trials.csv (missing file: empty). Raises ResultsFormatError on duplicates or malformed rows."""
     if not path.exists():
         return TrialsTable(TRIAL_COLUMNS, ())
-    records = _read_whole_rows(path)
+    records = read_csv_rows(path)
     if not records:
         return TrialsTable(TRIAL_COLUMNS, ())
     header = tuple(records[0])
@@ -220,7 +283,10 @@ def read_trials(path: Path) -> TrialsTable:
     for cells in records[1:]:
         if len(cells) != len(header):
             raise ResultsFormatError(f"{path}: row {cells!r} has {len(cells)} cells, the header {len(header)}")
-        rows.append(TrialRow.from_cells(header, cells))
+        try:
+            rows.append(TrialRow.from_cells(header, cells))
+        except ResultsFormatError as exc:
+            raise ResultsFormatError(f"{path}: {exc}") from None
     keys = [r.key for r in rows]
     if len(set(keys)) != len(keys):
         twice = next(k for k in keys if keys.count(k) > 1)
@@ -242,15 +308,18 @@ def read_series(path: Path) -> dict[TrialKey, TrialSeries]:
     """series.csv as complete trials (a trial whose three rows are not all there is left out)."""
     if not path.exists():
         return {}
-    records = _read_whole_rows(path)
+    records = read_csv_rows(path)
     if records and tuple(records[0]) != SERIES_COLUMNS:
         raise ResultsFormatError(f"{path}: unexpected header {records[0]!r}; expected {list(SERIES_COLUMNS)}")
     parts: dict[TrialKey, dict[str, np.ndarray]] = {}
     for cells in records[1:]:
         if len(cells) != len(SERIES_COLUMNS) or cells[3] not in SERIES_NAMES:
             raise ResultsFormatError(f"{path}: malformed row starting {cells[:4]!r}")
-        key = TrialKey(int(cells[0]), cells[1], int(cells[2]))
-        parts.setdefault(key, {})[cells[3]] = np.array([float(x) for x in cells[4:]])
+        try:
+            key = TrialKey(int(cells[0]), cells[1], int(cells[2]))
+            parts.setdefault(key, {})[cells[3]] = np.array([float(x) for x in cells[4:]])
+        except ValueError as exc:
+            raise ResultsFormatError(f"{path}: malformed row starting {cells[:4]!r}: {exc}") from None
     return {
         key: TrialSeries(key, p["d_xy_Ns_per_m"], np.column_stack([p["x_m"], p["y_m"]]))
         for key, p in parts.items()

@@ -14,7 +14,8 @@ numbers), so points differ only by their parameters.
 
 A point is unstable when, after `settle_s`, the measured force oscillates (`experiments.oscillation`:
 share of force power above the band >= 0.3, RMS above the band >= 1 N, envelope growth >= 0.25), or the
-controller made a safety stop (force limit), or the loop faulted. The band is this task's voluntary band,
+controller made a safety stop (its latched force limit, which ends the trial as the loop fault
+"force_limit"), or held on another fault after `settle_s`, or the loop faulted. The band is this task's voluntary band,
 1 Hz (4x the 0.25 Hz stroke, above its third harmonic), not the 2 Hz that bounds voluntary motion in general (Dimeas & Aspragathos
 2016): with 40 ms of delay the plant oscillates at 1.5-2 Hz (e.g. m = 10 kg, d = 10 N·s/m, K = 4000 N/m:
 ±50 N at ~1.7 Hz), which a 2 Hz edge cannot see. Each row also carries the 2 Hz index and verdict, so the
@@ -40,8 +41,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from experiments import geometry
 from experiments.errors import ExperimentConfigError
 from experiments.oscillation import VOLUNTARY_BAND_HZ, OscillationIndex, OscillationThresholds, oscillation_index
+from sim.fault_tally import COLUMNS as FAULT_COLUMNS
+from sim.fault_tally import FaultSummary
 
 THESIS_M_KG, THESIS_D_NS_PER_M = 10.0, 100.0  # thesis sec. 4.2
 FULL_M_KG = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 40.0)
@@ -114,6 +118,13 @@ class StabilityConfig:
             raise ExperimentConfigError(f"margin={self.margin!r} must be a finite number >= 1")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
             raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
+        from controller.config import ControllerConfig
+
+        start = self.p_start_world_m
+        if len(start) != 3 or not all(math.isfinite(x) for x in start):
+            raise ExperimentConfigError(f"p_start_world_m={start!r} must hold 3 finite numbers [m]")
+        geometry.check_safety_limits("p_start_world_m", list(start), start, ControllerConfig.preset("IAF-L").safety, "the IAF presets")
+        geometry.check_grip_point("p_start_world_m", list(start), start)
         if len(line_points(self)) < 2:
             raise ExperimentConfigError(
                 f"the m and d grids must share at least 2 points on the line m = d / {self.bandwidth_rad_s:g} rad/s"
@@ -160,14 +171,26 @@ class StabilityRow(NamedTuple):
     growth: float
     index_2hz: float  # the same share above 2 Hz (the general voluntary band)
     stable_2hz: bool  # the verdict with the 2 Hz band
-    safety_stop: bool  # the controller held (force limit) after settle_s
+    safety_stop: bool  # the controller's force stop (latched force limit) ended the trial
     end: str  # "released" | "timeout" | "fault"
     fault: str
     seed: int
+    # the controller's events (sim.fault_tally.FaultSummary, same names and order: `faults`)
+    controller_fault: str = ""  # the first fault the controller held on ('' if none)
+    controller_fault_t_s: float = math.nan  # when it came, since the loop started [s] (nan if none)
+    fault_periods: int = 0  # periods the controller held on a fault
+    held_s: float = 0.0  # time held on a fault [s]
+    axis_qp_failures: int = 0  # periods whose axis QP solve failed
+    joint_qp_failures: int = 0  # periods whose joint-reference QP failed
+    speed_guard_periods: int = 0  # periods whose joint step the final speed check scaled down
 
     @property
     def key(self) -> tuple[int, float, float, float]:
         return (self.delay_periods, self.m_kg, self.d_Ns_per_m, self.arm_stiffness_N_per_m)
+
+    @property
+    def faults(self) -> FaultSummary:
+        return FaultSummary(*(getattr(self, name) for name in FAULT_COLUMNS))
 
 
 def jobs(cfg: StabilityConfig) -> tuple[StabilityJob, ...]:
@@ -236,8 +259,12 @@ def simulate_point(job: StabilityJob) -> StabilityRow:
     log, outcome = res.log, res.outcome
     window = log.t_s >= cfg.settle_s
     dt_s = sim.plant.period_s
-    safety_stop = bool(np.any(log.holding[window]))
-    broke = outcome.end == "fault" or safety_stop
+    # The controller's force stop is latched and ends the trial as the loop fault "force_limit", at any time
+    # (also before settle_s, where the window would see nothing). A hold on any other fault after settle_s
+    # leaves a force record the index cannot judge. Both, like every loop fault, count as unstable.
+    safety_stop = outcome.end == "fault" and outcome.fault == "force_limit"
+    held = bool(np.any(log.holding[window]))
+    broke = outcome.end == "fault" or held
     if outcome.end == "fault":  # the loop stopped early: nothing to analyse, and unstable anyway
         idx = idx_2hz = OscillationIndex(math.nan, math.nan, math.nan, False)
     else:
@@ -259,6 +286,7 @@ def simulate_point(job: StabilityJob) -> StabilityRow:
         outcome.end,
         outcome.fault,
         seed,
+        *res.faults,
     )
 
 
@@ -336,7 +364,8 @@ CRITERION = (
     "unstable = after settle_s the measured force (the controller's filtered force in the world frame, 3 axes) has "
     "hf_share >= {share:g} (power above {band:g} Hz / total, detrended, Hann window) AND hf_rms >= {rms:g} N "
     "(4th-order Butterworth high-pass at {band:g} Hz) AND envelope growth >= {growth:g} (RMS of the high band "
-    "over the last third / first third); or the controller made a safety stop; or the loop faulted. "
+    "over the last third / first third); or the controller made a safety stop (its latched force limit ends the "
+    "trial as a loop fault) or held on another fault after settle_s; or the loop faulted. "
     "(m, d) is stable at a delay when stable for every arm stiffness swept. The columns index_2hz and stable_2hz "
     "apply the same thresholds with the band at 2 Hz."
 )

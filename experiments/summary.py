@@ -1,7 +1,8 @@
 """Statistics per technique, the damping profile, and summary.md: the campaign side by side with the thesis.
 
 Statistics use the released trials only (the operator let go before the time limit); timeouts and faults
-are counted. The thesis's claims (EXPERIMENTS.md sec. 2) are checked one by one and the text that
+are counted, and so are the trials with controller events (faults held, solver failures, speed-guard
+events: experiments/fault_report.py). A campaign without a released trial still gets its summary. The thesis's claims (EXPERIMENTS.md sec. 2) are checked one by one and the text that
 explains the differences is generated from the measured numbers.
 """
 
@@ -15,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from experiments.config_file import CampaignConfig
+from experiments.fault_report import FaultCounts, TrialEvents, count_faults, fault_table
 from experiments.metrics import PROFILE_POINTS, definitions
 from experiments.results_io import DAMPING_PROFILE_FILE, DampingProfile, TrialRow, TrialSeries, write_damping_profiles
 
@@ -384,6 +386,29 @@ def _ratio_table(by: dict[str, TechniqueSummary]) -> list[str]:
     return ["", "| ratio of medians, VAF / | " + " | ".join(others) + " |", "|---|" + "---|" * len(others), *rows, ""]
 
 
+def controller_events(rows: Sequence[TrialRow], techniques: Sequence[str]) -> tuple[FaultCounts, ...]:
+    """Per technique: trials with a controller fault, a solver failure, a speed-guard event, a fault ending."""
+    return tuple(
+        count_faults(t, [TrialEvents(r.faults, r.end, r.fault) for r in rows if r.technique == t]) for t in techniques
+    )
+
+
+def _release_note(summaries: Sequence[TechniqueSummary]) -> list[str]:
+    """A line when some technique (or every one) has no released trial to compute statistics from."""
+    if not any(s.n_released for s in summaries):
+        return ["**No trial was released**: every trial timed out or ended as a fault, so the statistics, the "
+                "damping profile and the thesis comparison below have nothing to show (only the counts above and "
+                "the controller events below are results).", ""]
+    none = [s.technique for s in summaries if not s.n_released]
+    if none:
+        return [f"No released trial with {', '.join(none)}: its statistics below are empty.", ""]
+    return []
+
+
+def _number(x: float) -> str:
+    return f"{x:.3g}" if math.isfinite(x) else "–"
+
+
 def render_summary(
     cfg: CampaignConfig,
     rows: Sequence[TrialRow],
@@ -414,13 +439,18 @@ def render_summary(
         "|---|---|---|---|---|---|",
         *(f"| {s.technique} | {s.n_trials} | {s.n_released} | {s.n_reached} | {s.n_timeout} | {s.n_fault} |" for s in summaries),
         "",
+        *_release_note(summaries),
+        "## Controller events",
+        "",
+        *fault_table(controller_events(rows, techniques), "technique"),
+        "",
         "## Results: median [25th–75th percentile] over released trials",
         "",
         "| metric | " + " | ".join(techniques) + " |",
         "|---|" + "---|" * len(techniques),
         *(f"| {label} [{unit}] | " + " | ".join(_cell(s.stat(f), scale) for s in summaries) + " |" for f, label, unit, scale in METRICS),
         "| average force along the path, absolute work / path length [N] | "
-        + " | ".join(f"{mean_force_along_path_N(rows, t):.3g}" for t in techniques) + " |",
+        + " | ".join(_number(mean_force_along_path_N(rows, t)) for t in techniques) + " |",
         "",
         *_ratio_table(by),
         "## Damping against normalised time (figs. 4.10-4.11: figures/damping.png, figures/damping_end.png)",

@@ -27,7 +27,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from experiments import geometry
 from experiments.errors import ExperimentConfigError
+from sim.fault_tally import COLUMNS as FAULT_COLUMNS
+from sim.fault_tally import FaultSummary
 
 CONDITIONS = ("haptic", "no_haptic")
 MAX_VOLUNTEERS = 1000
@@ -80,6 +83,11 @@ class UnknownGoalConfig:
             raise ExperimentConfigError(f"goal_distance_range_m={self.goal_distance_range_m!r} must start above 0 m")
         if not (math.isfinite(self.time_limit_s) and 1.0 <= self.time_limit_s <= 600.0):
             raise ExperimentConfigError(f"time_limit_s={self.time_limit_s!r} must be in [1, 600] s")
+        from controller.config import ControllerConfig
+
+        start = self.p_start_world_m
+        geometry.check_safety_limits("p_start_world_m", list(start), start, ControllerConfig.preset("VAF").safety, "the VAF preset")
+        geometry.check_grip_point("p_start_world_m", list(start), start)
 
 
 class UnknownGoalTrial(NamedTuple):
@@ -118,10 +126,22 @@ class UnknownGoalRow(NamedTuple):
     end: str  # "released" (felt arrived) | "timeout" (still searching at the time limit) | "fault"
     fault: str
     seed: int
+    # the controller's events (sim.fault_tally.FaultSummary, same names and order: `faults`)
+    controller_fault: str = ""  # the first fault the controller held on ('' if none)
+    controller_fault_t_s: float = math.nan  # when it came, since the loop started [s] (nan if none)
+    fault_periods: int = 0  # periods the controller held on a fault
+    held_s: float = 0.0  # time held on a fault [s]
+    axis_qp_failures: int = 0  # periods whose axis QP solve failed
+    joint_qp_failures: int = 0  # periods whose joint-reference QP failed
+    speed_guard_periods: int = 0  # periods whose joint step the final speed check scaled down
 
     @property
     def key(self) -> tuple[int, int, str]:
         return (self.volunteer, self.goal_index, self.condition)
+
+    @property
+    def faults(self) -> FaultSummary:
+        return FaultSummary(*(getattr(self, name) for name in FAULT_COLUMNS))
 
 
 def population_seed(cfg: UnknownGoalConfig) -> int:
@@ -136,14 +156,7 @@ def trial_seed(campaign_seed: int, volunteer: int, goal_index: int) -> int:
 
 def reachable(p_world: tuple[float, float, float]) -> bool:
     """Can the grip be placed there with the handle pointing down?"""
-    from controller.kinematics import KinematicsError
-    from sim.trial import start_configuration
-
-    try:
-        start_configuration(np.asarray(p_world, float))
-    except KinematicsError:
-        return False
-    return True
+    return geometry.reachable(p_world)
 
 
 def draw_goals(cfg: UnknownGoalConfig, volunteer: int) -> tuple[tuple[float, float], ...]:
@@ -235,6 +248,7 @@ def simulate_trial(job: UnknownGoalJob) -> UnknownGoalRow:
         res.outcome.end,
         res.outcome.fault,
         trial.seed,
+        *res.faults,
     )
 
 
@@ -250,6 +264,7 @@ class GoalStats(NamedTuple):
     min_m: float
     max_m: float
     timeouts: int  # trials in which the operator was still searching at the time limit
+    faults: int = 0  # trials the loop ended as a fault (their error is where the grip stopped)
 
 
 def goal_stats(rows: Sequence[UnknownGoalRow]) -> tuple[GoalStats, ...]:
@@ -262,5 +277,6 @@ def goal_stats(rows: Sequence[UnknownGoalRow]) -> tuple[GoalStats, ...]:
                 continue
             e = np.array([r.error_m for r in sel])
             out.append(GoalStats(c, g, e.size, float(e.mean()), float(e.std(ddof=1)) if e.size > 1 else 0.0,
-                                 float(np.median(e)), float(e.min()), float(e.max()), sum(r.end == "timeout" for r in sel)))
+                                 float(np.median(e)), float(e.min()), float(e.max()), sum(r.end == "timeout" for r in sel),
+                                 sum(r.end == "fault" for r in sel)))
     return tuple(out)

@@ -7,3 +7,7 @@ class SimError(Exception):
 
 class SimConfigError(SimError, ValueError):
     """A simulation setting is invalid."""
+
+
+class SimActionError(SimError, ValueError):
+    """An environment action is not an element of its action space (wrong shape or type, not finite)."""

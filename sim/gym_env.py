@@ -7,7 +7,11 @@ each) the agent sets the horizontal virtual damping and bandwidth of the admitta
 the real loop pieces run one period at a time, in sim.loop.run_loop's order: operator -> FT sensor ->
 AdmittanceController (with an `ExternalLaw` holding the agent's m, d) -> Plant.
 
-Action, Box([-1, 1]^2), clipped to it; log scales over the constructor's ranges:
+Action, Box([-1, 1]^2), float: a list, tuple or array of 2 real, finite numbers (ints accepted), clipped
+to [-1, 1] (Gymnasium's convention: the env may clip; `ACTION_SPACE_TEXT`). Anything else (another shape,
+None, a string, a dict, a bool or complex number, NaN or inf) raises sim.errors.SimActionError, naming the
+action and the valid space, also when `agent_sets_parameters=False` ignores the action. Log scales over the
+constructor's ranges:
     a[0] -> d_xy = d_lo (d_hi / d_lo)^((a[0] + 1) / 2)                      [N·s/m]
     a[1] -> ω_b  = ω_lo (ω_hi / ω_lo)^((a[1] + 1) / 2),  m_xy = d_xy / ω_b   [rad/s], [kg]
     The vertical axis keeps the controller config's m_z_kg, d_z_Ns_per_m. `action_for(m, d)` inverts this.
@@ -33,8 +37,8 @@ step's periods k (T = 4 ms, f_k the operator's hand force, p_k the grip position
     reward_final_error  -final_error_per_m · horizontal grip-to-goal distance, on the episode's last step
     reward_fault        -fault, on a fault
 Episode end (checked after every period, as sim.loop.run_loop does):
-    terminated, info["end"] == "fault": non-finite state, a joint beyond its range, or a sensor force
-        above the range (sim.loop.LoopLimits); info["fault"] names it; after a non-finite state the
+    terminated, info["end"] == "fault": non-finite state, a joint beyond its range, a sensor force
+        above the range (sim.loop.LoopLimits) or the controller's latched force stop; info["fault"] names it; after a non-finite state the
         observation and the final error are those of the last finite one;
     terminated, info["end"] == "released": the operator let go at the goal;
     truncated,  info["end"] == "timeout": the operator let go at the task's time limit (or the loop's
@@ -47,6 +51,7 @@ and d_xy_Ns_per_m (used last period). Rendering: none (sim/recorder.py records t
 from __future__ import annotations
 
 import math
+import reprlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -59,13 +64,13 @@ from controller.config import ControllerConfig
 from controller.controller import AdmittanceController
 from controller.kinematics import Kinematics, KinematicState
 from controller.min_curvature import Vec3
-from controller.types import Diagnostics, Measurement
+from controller.types import Diagnostics, Fault, Measurement
 from controller.vaf import LawOutput
 from human_model.operator import Operator, OperatorOutput
 from human_model.params import VolunteerParams
 from human_model.population import sample_volunteer
 from human_model.task import Task
-from sim.errors import SimConfigError, SimError
+from sim.errors import SimActionError, SimConfigError, SimError
 from sim.ft_sensor import FtSensor
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
 from sim.loop import plant_fault
@@ -75,6 +80,7 @@ from sim.trial import SimConfig, hands_off_tare, start_configuration
 #        f_world_N (3)          p_world_grip (3)     v_world_grip (3)     goal - grip xy (2)  m_xy   d_xy
 OBS_LOW = np.array([-300.0] * 3 + [-2.0] * 3 + [-2.0] * 3 + [-4.0] * 2 + [0.0, 0.0], dtype=np.float32)
 OBS_HIGH = np.array([300.0] * 3 + [2.0] * 3 + [2.0] * 3 + [4.0] * 2 + [1000.0, 5000.0], dtype=np.float32)
+ACTION_SPACE_TEXT = "Box([-1, 1]^2), float: 2 real, finite numbers (beyond ±1 clipped)"
 REWARD_TERMS = ("reward_time", "reward_effort", "reward_oscillation", "reward_final_error", "reward_fault")
 
 # The known-goal trial of the campaign (experiments/known_goal.py uses the same cell layout).
@@ -211,8 +217,8 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
     # --- action mapping ----------------------------------------------------------------------
 
     def parameters_of(self, action: np.ndarray) -> tuple[float, float]:
-        """(m_xy [kg], d_xy [N·s/m]) an action sets; the action is clipped to [-1, 1]."""
-        a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
+        """(m_xy [kg], d_xy [N·s/m]) an action sets; the action is clipped to [-1, 1] (`check_action`)."""
+        a = check_action(action)
         d = _log_scale(float(a[0]), *self.d_range_Ns_per_m)
         omega = _log_scale(float(a[1]), *self.bandwidth_range_rad_s)
         return d / omega, d
@@ -248,7 +254,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._law is not None:  # before the first action: the config's constant m, d
             adm = self._controller.config.admittance
             self._law.set_parameters(adm.m_kg, adm.d_Ns_per_m)
-        self._controller.reset(self._state.q_rad, self._goal_world, plant.data.time)
+        self._controller.reset(self._state.q_rad, self._goal_world, plant.data.time, fresh=True)
         self._controller.tare(w_tare, self._state.q_rad)
         self._operator = self._make_operator(volunteer, task, operator_seed)
         self._t0 = plant.data.time
@@ -263,6 +269,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._ended:
             raise SimError("the episode has ended: call reset() before step()")
+        check_action(action)  # also when the action is ignored: a bad one is the agent's bug either way
         if self._law is not None:
             self._law.set_parameters(*self.parameters_of(action))
         w_rew = self.reward_weights
@@ -278,7 +285,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
             nxt = plant.advance(res.command.q_ref_rad, res.command.qd_ref_rad_s, out.force_world_N)
             self._k += 1
             periods += 1
-            end, fault = self._end_of_period(out, w)
+            end, fault = self._end_of_period(out, w, res.diag.faults)
             if fault == "nonfinite_state":
                 break  # unusable state: the observation and the final error keep the last finite one
             diag: Diagnostics = res.diag
@@ -313,9 +320,11 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
 
     # --- helpers -----------------------------------------------------------------------------
 
-    def _end_of_period(self, out: OperatorOutput, w_sensor: np.ndarray) -> tuple[str, str]:
+    def _end_of_period(self, out: OperatorOutput, w_sensor: np.ndarray, faults: Fault) -> tuple[str, str]:
         """(end, fault) after a period: sim.loop.run_loop's checks, in its order."""
         fault = plant_fault(self._plant, w_sensor, self.sim.limits)
+        if not fault and faults & Fault.FORCE_LIMIT:
+            fault = "force_limit"  # the latched force stop ends the episode, as it ends a trial
         if fault:
             return "fault", fault
         if out.released:
@@ -344,6 +353,42 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         goal_rel = self._goal_world[:2] - s.p_world_grip[:2]
         obs = np.concatenate([self._f_world, s.p_world_grip, s.v_world_grip, goal_rel, self._params])
         return np.clip(obs, OBS_LOW, OBS_HIGH).astype(np.float32)
+
+
+_ACTION_REPR = reprlib.Repr()  # Python 3.11's Repr takes no keyword arguments
+_ACTION_REPR.maxother, _ACTION_REPR.maxstring, _ACTION_REPR.maxlist, _ACTION_REPR.maxtuple = 80, 40, 4, 4
+
+
+def check_action(action: Any) -> np.ndarray:
+    """The action as a float (2,) array clipped to [-1, 1]; SimActionError unless it holds 2 real, finite numbers."""
+    a = None
+    if isinstance(action, list | tuple | np.ndarray):
+        try:
+            a = np.asarray(action)
+        except (ValueError, TypeError, OverflowError):  # ragged lists, items numpy cannot read
+            pass
+    if not isinstance(action, list | tuple | np.ndarray):
+        reason = f"is a {type(action).__name__}, not a list, tuple or array"
+    elif a is None:
+        reason = "is not an array of numbers"
+    elif not isinstance(action, np.ndarray) and any(isinstance(x, bool | np.bool_) for x in action):
+        reason = "holds a bool, not a real number"  # numpy would read True as 1
+    elif a.shape != (2,):
+        reason = f"has shape {a.shape}, not (2,)"
+    elif a.dtype.kind not in "iuf":  # b, c, O, U, S, V, M, m: not real numbers
+        reason = f"holds {a.dtype} values, not real numbers"
+    else:
+        with np.errstate(over="ignore"):  # a float128 beyond float's range becomes inf: refused below
+            f = a.astype(float)
+        if np.all(np.isfinite(f)):
+            return np.clip(f, -1.0, 1.0)
+        reason = "is not finite"
+    raise SimActionError(f"action={_action_text(action)} {reason}; valid: {ACTION_SPACE_TEXT}")
+
+
+def _action_text(action: Any) -> str:
+    """A short, one-line repr of an action."""
+    return " ".join(_ACTION_REPR.repr(action).split())
 
 
 def _log_scale(u: float, lo: float, hi: float) -> float:

@@ -132,8 +132,8 @@ def run_loop(
         for h in hooks:
             h.after_period(rec)
         fault = plant_fault(plant, w, limits)  # the physical reading, not what an injector made of it
-        if not fault and step.diag.faults & Fault.FORCE_LIMIT:
-            fault = "force_limit"
+        if not fault and getattr(getattr(step, "diag", None), "faults", Fault.NONE) & Fault.FORCE_LIMIT:
+            fault = "force_limit"  # (a controller of one's own may report no diagnostics)
         if fault:
             return LoopOutcome("fault", fault, t + T - t0, k + 1)
         if out.released:

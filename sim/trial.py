@@ -10,6 +10,8 @@ import numpy as np
 
 from sim.errors import SimConfigError
 from sim.ft_sensor import FtSensor, FtSensorConfig
+from sim.fault_injection import FaultInjector, FaultSpec, check_fault_specs
+from sim.fault_tally import FaultSummary, FaultTally
 from sim.loop import Hook, LoopLimits, LoopOutcome, PeriodRecord, run_loop
 from sim.plant import Plant, PlantConfig
 
@@ -22,10 +24,12 @@ class SimConfig:
     ft_sensor: FtSensorConfig = field(default_factory=FtSensorConfig)
     limits: LoopLimits = field(default_factory=LoopLimits)
     tare_s: float = 0.1  # hands off: the controller averages this much sensor data to tare
+    faults: tuple[FaultSpec, ...] = ()  # injected faults ([[sim.faults]] tables); none by default
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.tare_s) and self.plant.period_s <= self.tare_s <= 2.0):
             raise SimConfigError(f"sim.tare_s={self.tare_s!r} must be in [{self.plant.period_s}, 2] s (at least one period)")
+        check_fault_specs(self.faults)
 
 
 @dataclass(frozen=True)
@@ -58,6 +62,7 @@ class TrialResult(NamedTuple):
     outcome: LoopOutcome
     log: TrialLog
     p_goal_world: np.ndarray
+    faults: FaultSummary  # what the controller held on, solver failures, speed-guard events
 
 
 class TrajectoryLog:
@@ -150,11 +155,17 @@ def run_trial(spec: TrialSpec, hooks: tuple[Hook, ...] = ()) -> TrialResult:
 
     w_tare = hands_off_tare(plant, sensor, q0, spec.sim.tare_s)
     state = plant.state()
-    controller.reset(state.q_rad, np.asarray(task.p_goal_world, float), plant.data.time)
+    controller.reset(state.q_rad, np.asarray(task.p_goal_world, float), plant.data.time, fresh=True)
     controller.tare(w_tare, state.q_rad)
 
     operator = Operator(spec.volunteer, task, spec.seed)
     log = TrajectoryLog()
+    tally = FaultTally(plant.cfg.period_s)
+    injector = FaultInjector(spec.sim.faults, plant.cfg.period_s) if spec.sim.faults else None
     t0 = plant.data.time
-    outcome = run_loop(plant, sensor, controller, operator, task.time_limit_s, (log, *hooks), spec.sim.limits)
-    return TrialResult(outcome, log.result(t0), np.asarray(task.p_goal_world, float))
+    outcome = run_loop(
+        plant, sensor, controller, operator, task.time_limit_s, (log, tally, *hooks), spec.sim.limits, injector
+    )
+    if injector is not None:
+        injector.finish(controller)  # a cached controller must not keep an injected solver failure
+    return TrialResult(outcome, log.result(t0), np.asarray(task.p_goal_world, float), tally.summary())

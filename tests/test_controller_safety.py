@@ -230,20 +230,28 @@ def test_a_fresh_or_stale_reset_starts_at_the_measured_q():
 # --- reach sphere, approach to the cap, guard -----------------------------------------------------------
 
 
-def test_clip_to_sphere_scales_inside_and_returns_outside():
+def test_clip_to_sphere_removes_the_excess_horizontally():
     center = (0.0, 0.0, 0.0)
-    p = (0.5, 0.0, 0.0)
     v = (0.2, 0.1, 0.0)
-    out, clipped = clip_to_sphere(p, v, center, 0.7, T, 5.0)
-    assert not clipped and out == v  # far inside: allowed(0.2) is well above 0.2 m/s
-    p = (0.699, 0.0, 0.0)
-    allowed = allowed_speed(0.001, T, 5.0)
-    out, clipped = clip_to_sphere(p, v, center, 0.7, T, 5.0)
-    assert clipped and out[0] == pytest.approx(allowed) and out[1] / out[0] == pytest.approx(0.5)  # direction kept
-    out, _ = clip_to_sphere(p, (-0.2, 0.1, 0.0), center, 0.7, T, 5.0)
+    out, clipped = clip_to_sphere((0.5, 0.0, 0.0), v, center, 0.7, T, 2.0)
+    assert not clipped and out == v  # far inside: allowed(0.2 m) is well above 0.2 m/s
+    allowed = allowed_speed(0.001, T, 2.0)
+    out, clipped = clip_to_sphere((0.699, 0.0, 0.0), v, center, 0.7, T, 2.0)
+    assert clipped and out[0] == pytest.approx(allowed) and out[1:] == (0.1, 0.0)  # slides along the boundary
+    out, _ = clip_to_sphere((0.699, 0.0, 0.0), (-0.2, 0.1, 0.0), center, 0.7, T, 2.0)
     assert out == (-0.2, 0.1, 0.0)  # inward motion passes
-    out, clipped = clip_to_sphere((0.7005, 0.0, 0.0), (0.0, 0.1, 0.0), center, 0.7, T, 5.0)
-    assert clipped and out[0] == pytest.approx(-0.0005 / T) and out[1] == pytest.approx(0.1)  # back onto it
+    # a tilted normal (wrist above the shoulder): a horizontal push stays horizontal, radial speed = allowed
+    p = (0.6 * math.cos(0.5), 0.0, 0.6 * math.sin(0.5))
+    n = np.array(p) / 0.6
+    out, clipped = clip_to_sphere(p, (0.25, 0.05, 0.0), center, 0.6005, T, 2.0)
+    assert clipped and out[2] == 0.0 and out[1] == 0.05
+    assert float(np.dot(out, n)) == pytest.approx(allowed_speed(0.0005, T, 2.0), abs=1e-12)
+    # beyond it: back onto it
+    out, clipped = clip_to_sphere((0.7005, 0.0, 0.0), (0.0, 0.1, 0.0), center, 0.7, T, 2.0)
+    assert clipped and out[0] == pytest.approx(-0.0005 / T) and out[1] == pytest.approx(0.1)
+    # a nearly vertical normal: removed along n itself
+    out, clipped = clip_to_sphere((0.0, 0.0, 0.7005), (0.0, 0.0, 0.1), center, 0.7, T, 2.0)
+    assert clipped and out[2] == pytest.approx(-0.0005 / T)
 
 
 def test_approach_limit_is_a_first_order_approach_to_the_cap():

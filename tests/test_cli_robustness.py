@@ -1,0 +1,341 @@
+"""Bad input reaches no traceback: every case below is one line naming the bad value, exit code 2, nothing left behind."""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+from controller.config import to_dict
+from controller.errors import ConfigError
+from experiments import campaign, cli, cmd_stability
+from experiments.campaign import CONFIG_FILE, config_from_args, prepare_dir
+from experiments.config_file import CampaignConfig, missing_keys
+from experiments.results_io import SERIES_FILE, TRIALS_FILE
+from experiments.unknown_goal import UnknownGoalConfig
+
+GARBAGE = b"\x00\xff\xfe\x89PNG\r\n\x1a\n\xc3\x28 not text \xa0\xa1"
+NOT_UTF8 = "volunteer,technique\n0,VAF\xe9\n".encode("latin-1")  # text, but Latin-1
+WITH_NUL = b"volunteer,technique\n0,\x00VAF\n"  # UTF-8, but a NUL byte
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    """Run from a temporary folder: a command that starts by mistake writes nothing into the repository."""
+    monkeypatch.chdir(tmp_path)
+
+
+def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
+    """(exit code, stdout, stderr) of `vaf argv` run in this process."""
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def assert_one_line_error(code: int, err: str, command: str, *names: str) -> None:
+    assert code == 2, err
+    assert err.startswith(f"vaf {command}: error: ") and err.count("\n") == 1, err
+    assert "Traceback" not in err
+    for name in names:
+        assert name in err, (name, err)
+
+
+def _config(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return str(path)
+
+
+# --- 1. unreachable start and goal -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "names"),
+    [
+        ("[experiment]\np_start_world_m = [2.0, 2.0, 2.0]\n",
+         ["experiment.p_start_world_m=[2.0, 2.0, 2.0]", "safety box", "valid: x in (-0.9, 0.9)", "z in (0.05, 1.2)"]),
+        ("[experiment]\np_goal_xy_m = [5.0, 5.0]\n", ["experiment.p_goal_xy_m=[5.0, 5.0]", "(5.0, 5.0, 0.45)", "valid:"]),
+        ("[experiment]\np_start_world_m = [0.1, -0.5, 0.03]\n",
+         ["experiment.p_start_world_m=[0.1, -0.5, 0.03]", "z in (0.05, 1.2)"]),
+        ("[experiment]\ntechniques = ['VAF']\np_start_world_m = [0.3, -0.5, 0.02]\n[controllers.VAF.safety]\nbox = false\n",
+         ["experiment.p_start_world_m=[0.3, -0.5, 0.02]", "above the floor, z > 0.05 m"]),
+        ("[controllers.IAF-L.safety]\nbox_min_m = [-0.9, -0.4, 0.05]\n",
+         ["experiment.p_start_world_m=[0.1, -0.5, 0.45]", "controllers.IAF-L.safety", "y in (-0.4, 0.9)"]),
+        ("[experiment]\np_start_world_m = [0.1, -0.5, 0.95]\n",
+         ["experiment.p_start_world_m=[0.1, -0.5, 0.95]", "out of the IRB140's reach", "no grip position at z = 0.95 m"]),
+        ("[experiment]\np_goal_xy_m = [0.1, 0.75]\n",
+         ["experiment.p_goal_xy_m=[0.1, 0.75]", "out of the IRB140's reach", "reaches 0.", "(here 0.76 m)"]),
+    ],
+)
+def test_unreachable_geometry_is_refused_before_anything_is_written(tmp_path, capsys, text, names):
+    path = _config(tmp_path, text)
+    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    assert_one_line_error(code, err, "campaign", path, *names)
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_record_command_checks_the_same_geometry(tmp_path, capsys):
+    path = _config(tmp_path, "[experiment]\np_goal_xy_m = [5.0, 5.0]\n")
+    code, _, err = run_cli(["record", "--technique", "VAF", "--config", path, "--out", str(tmp_path / "r.rrd")], capsys)
+    assert_one_line_error(code, err, "record", "experiment.p_goal_xy_m=[5.0, 5.0]")
+    assert not (tmp_path / "r.rrd").exists()
+
+
+def test_an_unreachable_unknown_goal_start_is_refused():
+    from experiments.errors import ExperimentConfigError
+
+    with pytest.raises(ExperimentConfigError, match=r"p_start_world_m=\[0.1, -0.5, 0.95\] is out of the IRB140's reach"):
+        UnknownGoalConfig(p_start_world_m=(0.1, -0.5, 0.95))
+    with pytest.raises(ExperimentConfigError, match=r"p_start_world_m=\[0.1, -0.5, 0.01\] lies outside the safety box"):
+        UnknownGoalConfig(p_start_world_m=(0.1, -0.5, 0.01))
+
+
+# --- 2. --out: an existing file, an unwritable place ------------------------------------------------
+
+SWEEPS = {
+    "campaign": ["campaign", "--quiet"],
+    "unknown-goal": ["unknown-goal", "--volunteers", "1", "--goals", "1", "--quiet"],
+    "stability": ["stability", "--quick", "--quiet"],
+}
+
+
+@pytest.mark.parametrize("command", list(SWEEPS))
+@pytest.mark.parametrize("where", ["a file", "under a file", "under /proc"])
+def test_out_must_be_a_folder_that_can_be_written(tmp_path, capsys, command, where):
+    a_file = tmp_path / "taken"
+    a_file.write_text("not a folder\n")
+    out = {"a file": a_file, "under a file": a_file / "results", "under /proc": Path("/proc/vaf-results")}[where]
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    reason = "is an existing file" if where == "a file" else "is not a folder that can be written"
+    assert_one_line_error(code, err, command, f"--out {str(out)!r} {reason}", "valid: a folder")
+    assert a_file.read_text() == "not a folder\n"
+
+
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [
+        ("folder.rrd", "is an existing folder; valid: a file name"),
+        ("taken/x.rrd", "its folder '{tmp}/taken' is an existing file"),
+        ("/proc/vaf/x.rrd", "its folder '/proc/vaf' is not a folder that can be written"),
+    ],
+)
+def test_record_out_must_be_a_file_that_can_be_written(tmp_path, capsys, out, message):
+    (tmp_path / "folder.rrd").mkdir()
+    (tmp_path / "taken").write_text("")
+    out = out if out.startswith("/") else str(tmp_path / out)
+    code, _, err = run_cli(["record", "--technique", "VAF", "--out", out], capsys)
+    assert_one_line_error(code, err, "record", f"--out {out!r}", message.format(tmp=tmp_path))
+
+
+# --- 3. garbage where a results file should be, on resume ---------------------------------------------
+
+CAMPAIGN = ["campaign", "--volunteers", "1", "--reps", "1", "--quiet"]
+
+
+def _campaign_dir(tmp_path: Path) -> Path:
+    out = tmp_path / "run"
+    prepare_dir(config_from_args(cli.build_parser().parse_args(CAMPAIGN)), out)
+    return out
+
+
+@pytest.mark.parametrize("content", [GARBAGE, NOT_UTF8, WITH_NUL], ids=["binary", "latin-1", "nul"])
+@pytest.mark.parametrize("name", [TRIALS_FILE, SERIES_FILE])
+def test_garbage_campaign_files_are_a_results_format_error(tmp_path, capsys, name, content):
+    out = _campaign_dir(tmp_path)
+    (out / name).write_bytes(content)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    assert_one_line_error(code, err, "campaign", str(out / name), "not a results file written by this code")
+    assert (out / name).read_bytes() == content  # left as it was
+
+
+def test_a_garbage_config_toml_is_not_resumed(tmp_path, capsys):
+    out = _campaign_dir(tmp_path)
+    (out / CONFIG_FILE).write_bytes(GARBAGE)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    assert_one_line_error(code, err, "campaign", f"cannot resume into {out}", "config.toml is not usable")
+
+
+def _unknown_goal_dir(tmp_path: Path) -> Path:
+    out = tmp_path / "ug"
+    out.mkdir()
+    text = tomli_w.dumps(to_dict(UnknownGoalConfig(volunteers=1, goals=1, seed=1)))  # what the command writes
+    (out / "unknown_goal.config.toml").write_text(text, encoding="utf-8")
+    return out
+
+
+def _stability_dir(tmp_path: Path) -> Path:
+    out = tmp_path / "st"
+    out.mkdir()
+    args = argparse.Namespace(quick=True, delay_periods=None, seed=None)
+    (out / "stability.config.toml").write_text(tomli_w.dumps(to_dict(cmd_stability.config_from_args(args))), encoding="utf-8")
+    return out
+
+
+@pytest.mark.parametrize("content", [GARBAGE, NOT_UTF8, WITH_NUL], ids=["binary", "latin-1", "nul"])
+@pytest.mark.parametrize("command", ["unknown-goal", "stability"])
+def test_garbage_sweep_tables_are_a_results_format_error(tmp_path, capsys, command, content):
+    out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
+    table = out / ("unknown_goal.csv" if command == "unknown-goal" else "stability.csv")
+    table.write_bytes(content)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    assert_one_line_error(code, err, command, str(table), "not a results file written by this code")
+    assert table.read_bytes() == content
+
+
+@pytest.mark.parametrize("command", ["unknown-goal", "stability"])
+def test_a_garbage_sweep_config_is_not_resumed(tmp_path, capsys, command):
+    out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
+    config = next(out.glob("*.config.toml"))
+    config.write_bytes(GARBAGE)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    assert_one_line_error(code, err, command, f"cannot resume into {out}", str(config))
+
+
+# --- 4. a Ray address with no cluster --------------------------------------------------------------
+
+
+def test_a_ray_address_without_a_cluster_is_named(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("ray")
+    import ray._private.services as services
+
+    def no_running_cluster() -> list:  # the processes of other tests' local clusters do not count
+        return []
+
+    no_running_cluster.cache_clear = lambda: None  # ray.init clears the real function's cache
+    monkeypatch.setattr(services, "find_gcs_addresses", no_running_cluster)
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "ray"))  # no ray_current_cluster file from an earlier `ray start`
+    code, _, err = run_cli([*CAMPAIGN, "--backend", "ray", "--address", "auto", "--workers", "1",
+                            "--out", str(tmp_path / "out")], capsys)
+    assert_one_line_error(code, err, "campaign", "--address 'auto': no Ray cluster to connect to",
+                          "Could not find any running Ray instance", "valid: the address of a running cluster")
+    import ray
+
+    assert not ray.is_initialized()
+
+
+# --- 5. no released trial ------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_a_campaign_without_a_released_trial_reports_it_and_resumes_from_a_partial_user_config(tmp_path, capsys):
+    """Every trial ends at a 0.3 s time limit; the user's --config is partial, the folder's config.toml is complete."""
+    path = _config(tmp_path, "[experiment]\nvolunteers = 1\nreps = 1\ntime_limit_s = 0.3\n")
+    argv = ["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet", "--workers", "1"]
+    code, out, err = run_cli(argv, capsys)
+    assert code == 0, err
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "No trial was released" in text and "## Controller events" in text
+    assert len(list((tmp_path / "out" / "figures").glob("*.png"))) == 7
+    written = tmp_path / "out" / CONFIG_FILE
+    assert missing_keys(tomllib.loads(written.read_text()), CampaignConfig.load(written)) == []
+    code, out, err = run_cli(argv, capsys)
+    assert code == 0 and "0 trial(s) run, 4 already done" in out, err
+
+
+# --- 6. a truncated config.toml in a results folder -----------------------------------------------
+
+
+def _truncate(path: Path, keep: float) -> list[str]:
+    """Cut the file at a line boundary (still valid TOML); the keys of the lines cut."""
+    lines = path.read_text().splitlines(keepends=True)
+    n = int(len(lines) * keep)
+    while not _valid_toml("".join(lines[:n])):  # not inside a multi-line list
+        n -= 1
+    path.write_text("".join(lines[:n]))
+    return [line.split("=")[0].strip() for line in lines[n:] if " = " in line]
+
+
+def _valid_toml(text: str) -> bool:
+    try:
+        tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return False
+    return True
+
+
+def _assert_lists_the_lost_keys(err: str, lost: list[str]) -> None:
+    assert f"missing {len(lost)} key(s): " in err
+    listed = err.split("key(s): ", 1)[1].split("; choose", 1)[0].split(", ")
+    assert listed[0] and all(name.rsplit(".", 1)[-1] in lost for name in listed if not name.startswith("..."))
+
+
+@pytest.mark.parametrize("keep", [0.3, 0.9])
+def test_a_truncated_campaign_config_is_not_resumed(tmp_path, capsys, keep):
+    out = _campaign_dir(tmp_path)
+    lost = _truncate(out / CONFIG_FILE, keep)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    assert_one_line_error(code, err, "campaign", f"cannot resume into {out}", "config.toml is incomplete, missing")
+    _assert_lists_the_lost_keys(err, lost)
+
+
+def test_a_config_missing_only_its_last_line_is_not_resumed(tmp_path, capsys):
+    out = _campaign_dir(tmp_path)
+    lines = (out / CONFIG_FILE).read_text().splitlines(keepends=True)
+    (out / CONFIG_FILE).write_text("".join(lines[:-1]))
+    key = lines[-1].split("=")[0].strip()
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    assert_one_line_error(code, err, "campaign", "missing 1 key(s): ", f".{key}; choose another --out")
+
+
+@pytest.mark.parametrize("command", ["unknown-goal", "stability"])
+def test_a_truncated_sweep_config_is_not_resumed(tmp_path, capsys, command):
+    out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
+    config = next(out.glob("*.config.toml"))
+    lost = _truncate(config, 0.6)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    assert_one_line_error(code, err, command, f"its {config.name} is incomplete, missing")
+    _assert_lists_the_lost_keys(err, lost)
+
+
+# --- 7. controller configuration errors ---------------------------------------------------------------
+
+
+def test_a_controller_section_error_names_the_dotted_key(tmp_path, capsys):
+    path = _config(tmp_path, "[controllers.VAF.joint_refs]\nmargin_rad = 3.0\n")
+    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out")], capsys)
+    assert_one_line_error(code, err, "campaign", "controllers.VAF.joint_refs.margin_rad=3.0 must be in [0, ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_config_error_found_only_by_building_the_controller_leaves_no_config_behind(tmp_path, capsys, monkeypatch):
+    from controller import controller as controller_module
+
+    real_init = controller_module.AdmittanceController.__init__
+
+    def picky_init(self, config, kinematics, law=None):
+        if config.admittance.d_Ns_per_m == 400.0 and config.admittance.law == "constant":  # IAF-H only
+            raise ConfigError("joint_refs.margin_rad=0.2 leaves no room near joint 5")
+        real_init(self, config, kinematics, law)
+
+    monkeypatch.setattr(controller_module.AdmittanceController, "__init__", picky_init)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(tmp_path / "out")], capsys)
+    assert_one_line_error(code, err, "campaign", "controllers.IAF-H.joint_refs.margin_rad=0.2 leaves no room")
+    assert not (tmp_path / "out").exists()
+    code, _, err = run_cli(["record", "--technique", "VAF", "--out", str(tmp_path / "r.rrd")], capsys)
+    assert_one_line_error(code, err, "record", "controllers.IAF-H.joint_refs.margin_rad=0.2")
+
+
+def test_any_config_error_reaching_main_is_one_line(capsys, monkeypatch):
+    def run(args):
+        raise ConfigError("joint_refs.margin_rad=0.5 must be below\nhalf the narrowest joint range")
+
+    monkeypatch.setattr(campaign, "run", run)
+    code, _, err = run_cli(["campaign"], capsys)
+    assert_one_line_error(code, err, "campaign", "joint_refs.margin_rad=0.5 must be below half the narrowest")
+
+
+def test_a_partial_user_config_still_takes_defaults(tmp_path):
+    path = _config(tmp_path, "[experiment]\nvolunteers = 2\n[controllers.IAF-L.admittance]\nm_kg = 12.0\n")
+    cfg = config_from_args(cli.build_parser().parse_args(["campaign", "--config", path]))
+    assert cfg.experiment.volunteers == 2 and cfg.controller("IAF-L").admittance.m_kg == 12.0
+    prepare_dir(cfg, tmp_path / "out")  # the folder's own file is written complete
+    prepare_dir(cfg, tmp_path / "out")  # and resumes
+    assert CampaignConfig.load(tmp_path / "out" / CONFIG_FILE) == cfg
+
