@@ -35,9 +35,29 @@ falls back to r_hat (or, if r has no usable direction, the last v1), with `fallb
 status
     "fallback_bad_input"      an input entry non-finite or >= 1e6, or |r| (planar: |r_xy|) ~ 0;
     "fallback_zero_step"      |J_p dq*| < 1e-3 delta (no admissible motion, or J_p rank-deficient);
-    "fallback_solver_failed"  the solver errs, or its answer violates a constraint by > 1e-6.
+    "fallback_solver_failed"  no solve (the configured solver's, then the retries below) gives an
+                              accepted answer.
 
-The problem is built once as a CasADi Function (bounds, QP and post-processing in one graph)
+Accepting an answer. The solver's own "success" is not trusted: an answer x with multipliers
+(lam_x, lam_g) (CasADi's signs: > 0 on an upper bound, < 0 on a lower one) is accepted only if it
+violates no constraint by more than 1e-6 and its optimality gap bound B <= 1e-6, where, with f
+the cost, z = (x, g(x)) the bounded quantities, [lo, hi] their bounds (the rows' infinite upper
+bound replaced by sum_j |J_p e_j| max(|lbx_j|, |ubx_j|), which no point of the box exceeds) and
+s = grad f(x) + lam_x + (dg/ddq)ᵀ lam_g the stationarity residual,
+
+    B = sum_i  max(lam_i, 0) (hi_i - z_i) + max(-lam_i, 0) (z_i - lo_i)
+        + sum_j |s_j| max(ubx_j - x_j, x_j - lbx_j).
+
+By convexity f(x) - f(y) <= B for every feasible y, whatever the multipliers, so an accepted
+answer's cost is within 1e-6 of the optimum and, as f - f* >= |J_p (x - x*)|²/delta², its step
+J_p x within 1e-3 delta of the optimal one. (DAQP can stop on a working set whose LDL factors have
+lost accuracy -- H's eigenvalues span 2 mu to ~1e3, so pivots range over ~12 decades -- and report
+"optimal" for a point ~1e-6 rad off a bound it holds with a multiplier of ~500: feasible, stationary
+to 1e-13, but with B ~ 7e-4. Correct answers have B < 1e-9 on the bench trajectory.) A rejected
+answer is solved again, from a cold start, by other methods in turn (`retry_solvers`: qrqp, then
+DAQP in proximal-point mode) under the same test; `n_retries` counts the solves that needed them.
+
+The problem is built once per solver as a CasADi Function (bounds, QP and post-processing in one graph)
 and called through `Function.buffer()` on preallocated numpy arrays.
 """
 
@@ -53,14 +73,28 @@ from controller.errors import ConfigError, ControllerError
 
 SOLVERS = ("daqp", "qrqp", "qpoases", "osqp")
 _WARM_STARTED = ("qrqp", "qpoases", "osqp")  # solvers that use x0 / lam_x0 / lam_g0
+# DAQP for a last retry: proximal-point iterations (H + eps I per subproblem) and a finer
+# singularity threshold on the LDL pivots (DAQP's default zero_tol is 1e-11).
+_DAQP_PROX_OPTIONS = {"zero_tol": 1e-14, "eps_prox": 1e-4}
 
 _N_JOINTS = 6
 _WRIST = 4  # 0-based index of joint 5
 _ACTIVE_TOL = 1e-8  # [rad] or [m]: a bound this close to the solution counts as active
 _VIOLATION_TOL = 1e-6  # [rad] or [m]: a solver answer violating a constraint more is rejected
+_GAP_TOL = 1e-6  # a solver answer whose optimality gap bound B (cost units, see above) is larger is rejected
 _ZERO_STEP_FRACTION = 1e-3  # |J_p dq*| below this fraction of delta is a zero step
 _R_MIN = 1e-12  # |r| (planar: |r_xy|) below this is not a direction
 _INPUT_MAX = 1e6  # an input entry this large (or non-finite) is bad input
+
+
+def retry_solvers(solver: str) -> tuple[tuple[str, dict[str, Any]], ...]:
+    """(solver, qpsol options) of the solves, cold-started, tried in turn after `solver`'s answer
+    fails the acceptance test: another active-set method, then DAQP in proximal-point mode
+    (not qpOASES: it prints a banner on its first solve, which would happen inside the loop)."""
+    prox = qpsol_options("daqp")
+    prox["daqp"] = prox["daqp"] | _DAQP_PROX_OPTIONS
+    first = "qrqp" if solver == "daqp" else "daqp"
+    return (first, qpsol_options(first)), ("daqp", prox)
 
 
 def qpsol_options(solver: str) -> dict[str, Any]:
@@ -128,6 +162,9 @@ class AxisQpResult(NamedTuple):
     dq_rad: np.ndarray  # (6,) QP step (zeros when the QP gave no usable answer)
 
 
+_N_INFO = 7  # info output: v_hat (3), |v|, violation, n_flags, gap bound B
+
+
 def check_joint_limits(
     q_min_rad: np.ndarray, q_max_rad: np.ndarray, qd_max_rad_s: np.ndarray, margin_rad: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -163,7 +200,9 @@ class AxisQp:
         if not (period_s > 0.0 and cfg.horizon_s >= period_s):
             raise ConfigError(f"period_s={period_s} must be > 0 and <= horizon_s={cfg.horizon_s}")
         self.cfg = cfg
-        self._names, function = _build(cfg, q_min, q_max, qd_max)
+        self._names, function, *retry_functions = _build(
+            cfg, q_min, q_max, qd_max, ((cfg.solver, qpsol_options(cfg.solver)), *retry_solvers(cfg.solver))
+        )
         n_rows = function.size1_in(3)
         # Inputs: P = [q (6), J row-major (36), r (3), p_e (3), p_s (3)], x0, lam_x0, lam_g0.
         self._p = np.zeros(51)
@@ -171,17 +210,23 @@ class AxisQp:
         self._J = self._p[6:42].reshape(6, 6)
         self._pe, self._ps = self._p[45:48], self._p[48:51]
         self._x0, self._lam_x0, self._lam_g0 = np.zeros(6), np.zeros(6), np.zeros(n_rows)
-        # Outputs: dq, lam_x, lam_g, info = [v_hat (3), |v|, violation, n_flags], flags.
+        cold = (np.zeros(6), np.zeros(6), np.zeros(n_rows))  # the retries' start, never written
+        # Outputs (shared by all solves): dq, lam_x, lam_g, info (_N_INFO), flags.
         self._dq, self._lam_x, self._lam_g = np.zeros(6), np.zeros(6), np.zeros(n_rows)
-        self._info = np.zeros(6)
+        self._info = np.zeros(_N_INFO)
         self._flags = np.zeros(len(self._names))
+        results = (self._dq, self._lam_x, self._lam_g, self._info, self._flags)
         self._buffer, self._eval = function.buffer()
-        for i, array in enumerate((self._p, self._x0, self._lam_x0, self._lam_g0)):
-            self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate((self._dq, self._lam_x, self._lam_g, self._info, self._flags)):
-            self._buffer.set_res(i, memoryview(array))
-        self._function = function  # keeps the buffer's Function alive
+        self._retries = tuple(f.buffer() for f in retry_functions)  # (buffer, evaluate) each
+        for buffer, args in ((self._buffer, (self._p, self._x0, self._lam_x0, self._lam_g0)),
+                             *((retry_buffer, (self._p, *cold)) for retry_buffer, _ in self._retries)):
+            for i, array in enumerate(args):
+                buffer.set_arg(i, memoryview(array))
+            for i, array in enumerate(results):
+                buffer.set_res(i, memoryview(array))
+        self._functions = (function, *retry_functions, cold)  # keep the buffers' Functions and arrays alive
         self._warm_start = cfg.solver in _WARM_STARTED
+        self.n_retries = 0  # solves whose first answer was rejected (diagnostics)
         self._v1_last = (1.0, 0.0, 0.0)  # returned when r is unusable before any good axis
         self.fail_solves = False  # fault injection: every solve reports "fallback_solver_failed"
 
@@ -215,19 +260,21 @@ class AxisQp:
         r_norm = math.hypot(rx, ry) if self.cfg.planar else math.sqrt(rx * rx + ry * ry + rz * rz)
         if not (float(np.abs(self._p).max()) < _INPUT_MAX and r_norm > _R_MIN):  # False for NaN too
             return self._fallback("fallback_bad_input", (), t0)
-        try:
-            if self.fail_solves:
-                raise RuntimeError("injected solver failure")
-            self._eval()
-        except RuntimeError:  # CasADi raises on ill-posed data; never let it reach the loop
+        if self.fail_solves:
             return self._fallback("fallback_solver_failed", (), t0)
-        v_hat_x, v_hat_y, v_hat_z, v_norm, violation, n_flags = self._info.tolist()
-        # A failed solve leaves ret() != 0 and zeros in the outputs; NaN fails the other tests.
-        if self._buffer.ret() != 0 or not (math.isfinite(v_norm) and violation <= _VIOLATION_TOL):
-            self._x0[:] = 0.0
-            self._lam_x0[:] = 0.0
-            self._lam_g0[:] = 0.0
-            return self._fallback("fallback_solver_failed", (), t0)
+        info = self._accepted(self._buffer, self._eval)
+        if info is None:
+            self.n_retries += 1
+            for buffer, evaluate in self._retries:
+                info = self._accepted(buffer, evaluate)
+                if info is not None:
+                    break
+            else:
+                self._x0[:] = 0.0
+                self._lam_x0[:] = 0.0
+                self._lam_g0[:] = 0.0
+                return self._fallback("fallback_solver_failed", (), t0)
+        v_hat_x, v_hat_y, v_hat_z, v_norm, _, n_flags, _ = info
         if self._warm_start:
             self._x0[:] = self._dq
             self._lam_x0[:] = self._lam_x
@@ -240,6 +287,18 @@ class AxisQp:
         self._v1_last = (v_hat_x, v_hat_y, v_hat_z)
         v1 = np.array(self._v1_last)
         return AxisQpResult(v1, "optimal", False, active, (perf_counter_ns() - t0) * 1e-3, self._dq.copy())
+
+    def _accepted(self, buffer: Any, evaluate: Any) -> list[float] | None:
+        """Run one solve into the shared outputs; its info if the answer passes the acceptance test."""
+        try:
+            evaluate()
+        except RuntimeError:  # CasADi raises on ill-posed data; never let it reach the loop
+            return None
+        info = self._info.tolist()
+        # A failed solve leaves ret() != 0 and zeros in the outputs; NaN fails the other tests.
+        if buffer.ret() == 0 and math.isfinite(info[3]) and info[4] <= _VIOLATION_TOL and info[6] <= _GAP_TOL:
+            return info
+        return None
 
     def _fallback(
         self, status: str, active: tuple[str, ...], t0: int, dq_rad: np.ndarray | None = None
@@ -256,9 +315,14 @@ class AxisQp:
 
 
 def _build(
-    cfg: AxisQpConfig, q_min: np.ndarray, q_max: np.ndarray, qd_max: np.ndarray
-) -> tuple[tuple[str, ...], ca.Function]:
-    """Constraint names and the CasADi Function (P, x0, lam_x0, lam_g0) -> (dq, lam_x, lam_g, info, flags)."""
+    cfg: AxisQpConfig,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    qd_max: np.ndarray,
+    solvers: tuple[tuple[str, dict[str, Any]], ...],
+) -> tuple[Any, ...]:
+    """Constraint names, then per (solver, qpsol options) a CasADi Function
+    (P, x0, lam_x0, lam_g0) -> (dq, lam_x, lam_g, info, flags)."""
     P = ca.SX.sym("P", 51)
     dq = ca.SX.sym("dq", _N_JOINTS)
     q = P[0:6]
@@ -298,7 +362,8 @@ def _build(
     if not cfg.planar:
         zones.append(("floor", ca.DM([0.0, 0.0, 1.0]), p_e[2] - cfg.z_min_m))
     zones.append(("reach", n_reach, cfg.reach_radius_m - d_shoulder))
-    rows = [ca.dot(n, v) for _, n, _ in zones] + [ca.dot(r_hat, v)]
+    normals = [n for _, n, _ in zones] + [r_hat]  # inequality rows n_kᵀ v, |n_k| = 1
+    rows = [ca.dot(n, v) for n in normals]
     g_eq = ca.vertcat(*equalities) if equalities else ca.SX(0, 1)
     g = ca.vertcat(g_eq, *rows)
     n_eq = g_eq.shape[0]
@@ -306,11 +371,13 @@ def _build(
     ubg = ca.vertcat(ca.DM.zeros(n_eq), ca.DM.inf(len(zones) + 1))
 
     cost = ca.sumsqr(v / cfg.step_m - r_hat) + cfg.mu * ca.sumsqr(dq)
-    solver = ca.qpsol("axis_qp", cfg.solver, {"x": dq, "p": P, "f": cost, "g": g}, qpsol_options(cfg.solver))
+    qp = {"x": dq, "p": P, "f": cost, "g": g}
     bounds = ca.Function("axis_bounds", [P], [lbx, ubx, lbg, ubg])
 
-    # Post-processing on the solution x: unit axis, step length, worst violation, active flags.
+    # Post-processing on the solution x: unit axis, step length, worst violation, active flags,
+    # and the optimality gap bound B of (x, lam_x, lam_g) (module docstring).
     x = ca.SX.sym("x", _N_JOINTS)
+    lam_x, lam_g = ca.SX.sym("lam_x", _N_JOINTS), ca.SX.sym("lam_g", g.shape[0])
     v_x = ca.substitute(v, dq, x)
     g_x = ca.substitute(g, dq, x)
     if cfg.planar:
@@ -336,20 +403,45 @@ def _build(
     names.append("forward")
     flags.append(g_x[n_eq + len(zones)] <= _ACTIVE_TOL)
     flag_vector = ca.vertcat(*flags)
-    post = ca.Function("axis_post", [P, x], [ca.vertcat(v_hat, v_norm, violation, ca.sum1(flag_vector)), flag_vector])
-
-    # One MX graph: bounds -> QP -> post-processing.
-    P_mx = ca.MX.sym("P", 51)
-    x0, lam_x0 = ca.MX.sym("x0", _N_JOINTS), ca.MX.sym("lam_x0", _N_JOINTS)
-    lam_g0 = ca.MX.sym("lam_g0", g.shape[0])
-    lbx_mx, ubx_mx, lbg_mx, ubg_mx = bounds(P_mx)
-    sol = solver(x0=x0, p=P_mx, lbx=lbx_mx, ubx=ubx_mx, lbg=lbg_mx, ubg=ubg_mx, lam_x0=lam_x0, lam_g0=lam_g0)
-    info, flag_out = post(P_mx, sol["x"])
-    function = ca.Function(
-        "axis_qp_step",
-        [P_mx, x0, lam_x0, lam_g0],
-        [sol["x"], sol["lam_x"], sol["lam_g"], info, flag_out],
-        ["P", "x0", "lam_x0", "lam_g0"],
-        ["dq", "lam_x", "lam_g", "info", "flags"],
+    # Only the inequality rows n_kᵀ J_p dq (|n_k| = 1) have an infinite (upper) bound; over the box,
+    # which is finite (speed bounds) and holds every feasible point, they stay below
+    # hi = sum_j |J_p e_j| max(|lbx_j|, |ubx_j|).
+    hi = ca.dot(ca.sqrt(ca.sum1(J_p * J_p)).T, ca.fmax(ca.fabs(lbx), ca.fabs(ubx)))
+    lam_in, g_in = lam_g[n_eq:], g_x[n_eq:]
+    # grad f + (dg/ddq)ᵀ lam_g = J_pᵀ (2 (v/delta - r_hat)/delta + u) + J_wᵀ lam_w + 2 mu x + lam_x, with u
+    # the rows' J_p-side multipliers: lam_ez e_z (planar) + sum_k lam_k n_k.
+    u = 2.0 * (ca.substitute(v, dq, x) / cfg.step_m - r_hat) / cfg.step_m
+    u += sum((lam_in[k] * n for k, n in enumerate(normals)), ca.SX.zeros(3))
+    if cfg.planar:
+        u[2] += lam_g[n_eq - 1]
+    residual = J_p.T @ u + 2.0 * cfg.mu * x + lam_x
+    if cfg.hold_orientation:
+        residual += J_w.T @ lam_g[0:3]
+    gap = (
+        ca.dot(lam_x, ca.if_else(lam_x > 0.0, ubx, lbx) - x)
+        - ca.dot(lam_g[:n_eq], g_x[:n_eq])  # equalities: lo = hi = 0
+        + ca.dot(lam_in, ca.if_else(lam_in > 0.0, hi, lbg[n_eq:]) - g_in)
+        + ca.dot(ca.fabs(residual), ca.fmax(ubx - x, x - lbx))
     )
-    return tuple(names), function
+    info = ca.cse(ca.vertcat(v_hat, v_norm, violation, ca.sum1(flag_vector), gap))
+    assert info.shape[0] == _N_INFO
+    post = ca.Function("axis_post", [P, x, lam_x, lam_g], [info, flag_vector])
+
+    # One MX graph per solver: bounds -> QP -> post-processing.
+    functions = []
+    for k, (solver_name, options) in enumerate(solvers):
+        solver = ca.qpsol(f"axis_qp_{k}_{solver_name}", solver_name, qp, options)
+        P_mx = ca.MX.sym("P", 51)
+        x0, lam_x0 = ca.MX.sym("x0", _N_JOINTS), ca.MX.sym("lam_x0", _N_JOINTS)
+        lam_g0 = ca.MX.sym("lam_g0", g.shape[0])
+        lbx_mx, ubx_mx, lbg_mx, ubg_mx = bounds(P_mx)
+        sol = solver(x0=x0, p=P_mx, lbx=lbx_mx, ubx=ubx_mx, lbg=lbg_mx, ubg=ubg_mx, lam_x0=lam_x0, lam_g0=lam_g0)
+        info_mx, flag_out = post(P_mx, sol["x"], sol["lam_x"], sol["lam_g"])
+        functions.append(ca.Function(
+            f"axis_qp_step_{k}_{solver_name}",
+            [P_mx, x0, lam_x0, lam_g0],
+            [sol["x"], sol["lam_x"], sol["lam_g"], info_mx, flag_out],
+            ["P", "x0", "lam_x0", "lam_g0"],
+            ["dq", "lam_x", "lam_g", "info", "flags"],
+        ))
+    return (tuple(names), *functions)

@@ -8,9 +8,9 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
-from scipy.optimize import lsq_linear, minimize
+from scipy.optimize import linprog, lsq_linear, minimize
 
 from controller.axis_qp import SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
 from controller.errors import ConfigError, ControllerError
@@ -121,6 +121,28 @@ def cost_terms(cfg: AxisQpConfig, J: np.ndarray, r: np.ndarray) -> tuple[np.ndar
     return H, g
 
 
+def cost(cfg: AxisQpConfig, J: np.ndarray, r: np.ndarray, dq: np.ndarray) -> float:
+    """The QP's cost |J_p dq / delta - r_hat|² + mu |dq|² (what AxisQp minimises)."""
+    return float(np.sum((J[:3] @ dq / cfg.step_m - r_hat(cfg, r)) ** 2) + cfg.mu * dq @ dq)
+
+
+def slsqp(cfg, q, J, r, p_e, p_s):
+    """scipy's SLSQP on the same QP, from dq = 0 (always feasible): the OptimizeResult."""
+    lbx, ubx = box(cfg, q)
+    A_eq, A_in, b_in, _ = rows(cfg, J, r, p_e, p_s)
+    H, g = cost_terms(cfg, J, r)
+    return minimize(
+        lambda x: 0.5 * x @ H @ x + g @ x,
+        np.zeros(6),
+        jac=lambda x: H @ x + g,
+        method="SLSQP",
+        bounds=list(zip(lbx, ubx)),
+        constraints=[{"type": "eq", "fun": lambda x: A_eq @ x, "jac": lambda x: A_eq},
+                     {"type": "ineq", "fun": lambda x: A_in @ x - b_in, "jac": lambda x: A_in}],
+        options={"ftol": 1e-15, "maxiter": 500},
+    )
+
+
 def assert_feasible(cfg, q, J, r, p_e, p_s, dq, tol=1e-7) -> None:
     lbx, ubx = box(cfg, q)
     assert np.all(dq >= lbx - tol) and np.all(dq <= ubx + tol), (dq, lbx, ubx)
@@ -146,6 +168,54 @@ def assert_kkt_optimal(cfg, q, J, r, p_e, p_s, dq, active_tol=1e-8) -> None:
     else:
         residual = np.linalg.norm(C.T @ lsq_linear(C.T, gradient, bounds=(lower, np.inf), tol=1e-14).x - gradient)
     assert residual <= 1e-6 * (np.linalg.norm(g) + 1.0), (residual, dq)
+
+
+def gap_bound(cfg, q, J, r, p_e, p_s, dq) -> float:
+    """Upper bound on cost(dq) - (optimal cost), certified by multipliers (a small LP, least squares).
+
+    Constraints as C dq >= d (rows, box lower and upper) and A_eq dq = 0; for any lam >= 0, any mu,
+    e = H dq + g - Cᵀ lam - A_eqᵀ mu and w_j = max(ubx_j - dq_j, dq_j - lbx_j), convexity gives for
+    every feasible y:  f(dq) - f(y) <= lamᵀ (C dq - d) + muᵀ A_eq dq + sum_j |e_j| w_j.
+    No active set is guessed: a bound held s short with multiplier lam costs lam s. (dq may be
+    infeasible by up to AxisQp's 1e-6; then the bound may be negative: f(dq) below the optimum.)"""
+    lbx, ubx = box(cfg, q)
+    A_eq, A_in, b_in, _ = rows(cfg, J, r, p_e, p_s)
+    H, g = cost_terms(cfg, J, r)
+    eye = np.eye(6)
+    C, d = np.vstack([A_in, eye, -eye]), np.r_[b_in, lbx, -ubx]
+    slack, eq_res = C @ dq - d, A_eq @ dq
+    w, grad = np.maximum(ubx - dq, dq - lbx), H @ dq + g
+    # Variables [lam, mu+, mu-, t] >= 0 with |Cᵀ lam + A_eqᵀ (mu+ - mu-) - grad| <= t; the LP's cost
+    # takes the violations as 0 (else it could trade them against t).
+    M = np.hstack([C.T, A_eq.T, -A_eq.T])
+    lp = linprog(
+        np.r_[np.maximum(slack, 0.0), np.abs(eq_res), np.abs(eq_res), w],
+        A_ub=np.block([[M, -eye], [-M, -eye]]),
+        b_ub=np.r_[grad, -grad],
+        bounds=(0.0, None),
+        method="highs",
+        options={"presolve": False},  # HiGHS's presolve reports numerical trouble on some of these
+    )
+    assert lp.status == 0, lp.message  # always feasible (lam = mu = 0, t = |grad|) and bounded
+    n_in, n_eq = len(C), len(A_eq)
+
+    def bound(lam: np.ndarray, mu: np.ndarray) -> float:  # evaluated exactly, whatever the LP's tolerances
+        e = grad - C.T @ lam - A_eq.T @ mu
+        return float(lam @ slack + mu @ eq_res + np.abs(e) @ w)
+
+    lam, mu = lp.x[:n_in], lp.x[n_in:n_in + n_eq] - lp.x[n_in + n_eq:n_in + 2 * n_eq]
+    best = bound(lam, mu)
+    # HiGHS's tolerances (~1e-7) can leave |e| w ~ 1e-8 or a poor support: also try exact multipliers
+    # (least squares, lam >= 0) on the LP's support and on the constraints within 1e-9..1e-5 of their bound.
+    for on in (lam > 0.0, *(slack < tol for tol in (1e-9, 1e-7, 1e-5))):
+        if on.sum() + n_eq == 0:
+            continue
+        lower = np.r_[np.zeros(on.sum()), np.full(n_eq, -np.inf)]
+        x = lsq_linear(np.hstack([C[on].T, A_eq.T]), grad, bounds=(lower, np.inf), method="bvls", tol=1e-14).x
+        lam = np.zeros(n_in)
+        lam[on] = x[:on.sum()]
+        best = min(best, bound(lam, x[on.sum():]))
+    return best
 
 
 # --- configuration ---
@@ -407,12 +477,18 @@ def test_solver_errors_are_flagged_not_raised(monkeypatch: pytest.MonkeyPatch) -
         raise RuntimeError("solver crashed")
 
     def violates() -> None:
-        qp._info[:] = (1.0, 0.0, 0.0, 0.03, 1e-3, 0.0)  # a step 1 mm outside its bounds
+        qp._info[:] = (1.0, 0.0, 0.0, 0.03, 1e-3, 0.0, 0.0)  # a step 1 mm outside its bounds
 
-    for fake in (raises, violates):
-        monkeypatch.setattr(qp, "_eval", fake)
-        res = qp.solve(q, J, r, p_e, p_s)
-        assert res.status == "fallback_solver_failed" and res.fallback and np.allclose(res.v1, r)
+    def uncertified() -> None:
+        qp._info[:] = (1.0, 0.0, 0.0, 0.03, 0.0, 0.0, 1e-3)  # gap bound B = 1e-3 > 1e-6
+
+    for fake in (raises, violates, uncertified):
+        for retry_fake in (raises, violates, uncertified):  # every solve fails
+            monkeypatch.setattr(qp, "_eval", fake)
+            monkeypatch.setattr(qp, "_retries", tuple((buffer, retry_fake) for buffer, _ in qp._retries))
+            res = qp.solve(q, J, r, p_e, p_s)
+            assert res.status == "fallback_solver_failed" and res.fallback and np.allclose(res.v1, r)
+            assert not res.dq_rad.any()
 
 
 # --- random instances: feasibility, optimality, agreement ---
@@ -422,7 +498,13 @@ joint_states = st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6).map(lambda 
 directions = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array).filter(lambda r: np.linalg.norm(r[:2]) > 0.1)
 
 
+# Joints 2 and 5 on their lower limits, joint 6 on its upper one: DAQP alone answered ~1.3e-6 rad
+# short of the q2 bound it held (cost 6.7e-4 above the optimum, see the test after this one).
+DAQP_SHORT_OF_BOUND = (Q_MIN + np.array([0.875, 0.0, 0.171875, 0.875, 0.0, 1.0]) * (Q_MAX - Q_MIN), np.array([-1.0, 0.0, 0.0]))
+
+
 @given(joint_states, directions, st.booleans(), st.sampled_from([0.0, 0.2, 0.3]))
+@example(q=DAQP_SHORT_OF_BOUND[0], r=DAQP_SHORT_OF_BOUND[1], planar=True, column_radius=0.0)
 @settings(max_examples=150, deadline=None)
 def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, column_radius) -> None:
     cfg = AxisQpConfig(planar=planar, column_radius_m=column_radius)
@@ -435,13 +517,15 @@ def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, co
         return
     assert res.status in ("optimal", "fallback_zero_step")
     assert_feasible(cfg, q, J, r, p_e, p_s, res.dq_rad, tol=1e-6)  # what AxisQp itself accepts
+    # Optimal to what AxisQp itself accepts: cost within 1e-6 of the optimum. An active-set KKT test
+    # (assert_kkt_optimal) is no certificate here: whatever its active_tol, a bound held s short
+    # with multiplier lam costs lam s. With 1e-6 it passed answers 3e-3 above the optimal cost
+    # (s ~ 1e-7, lam ~ 500); with 1e-8 it fails answers 2.4e-8 short of a bound (lam = 38, 9e-7 above).
+    assert gap_bound(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-6 + 1e-9
     if res.status == "fallback_zero_step":
         assert np.linalg.norm(J[:3] @ res.dq_rad) < 1e-3 * cfg.step_m
         assert np.allclose(res.v1, r_hat(cfg, r))
     else:
-        # Several relaxed bounds plus the equalities make degenerate active sets here; DAQP
-        # (primal_tol 1e-8) then stops up to ~1e-6 rad short of a bound: count those as active.
-        assert_kkt_optimal(cfg, q, J, r, p_e, p_s, res.dq_rad, active_tol=1e-6)
         v = J[:3] @ res.dq_rad
         if planar:
             v[2] = 0.0
@@ -451,9 +535,57 @@ def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, co
         assert res.v1[2] == 0.0
 
 
+def test_daqp_answer_short_of_a_held_bound_is_rejected_and_solved_again() -> None:
+    # The hypothesis example above, deterministic. DAQP returns dq2 = 1.29e-6 while holding the
+    # q2_min bound (dq2 >= 0) with multiplier -519: feasible, stationary to 1e-13, but 6.7e-4 above
+    # the optimal cost (-0.499330 vs -0.4999988; SLSQP, qrqp, qpOASES and OSQP agree on the latter).
+    cfg = AxisQpConfig()
+    q, J, p_e, p_s = state(DAQP_SHORT_OF_BOUND[0])
+    r = DAQP_SHORT_OF_BOUND[1]
+    qp = AxisQp(cfg, Q_MIN, Q_MAX, QD_MAX, PERIOD_S)
+    ref = slsqp(cfg, q, J, r, p_e, p_s)
+    assert ref.success
+    # The first solver alone: whatever it answers, the gap bound must cover its distance to the optimum.
+    qp._p[:] = np.concatenate([q, J.ravel(), r, p_e, p_s])
+    qp._eval()
+    assert cost(cfg, J, r, qp._dq) - cost(cfg, J, r, ref.x) <= qp._info[6] + 1e-9
+    res = qp.solve(q, J, r, p_e, p_s)
+    assert res.status == "optimal" and set(res.active) == {"q2_min", "q5_min", "q6_max"}
+    assert cost(cfg, J, r, res.dq_rad) == pytest.approx(cost(cfg, J, r, ref.x), abs=1e-9)
+    assert np.allclose(res.dq_rad, ref.x, atol=1e-8)
+    assert abs(res.dq_rad[1]) <= 1e-9  # on the q2 bound, not 1.3e-6 short of it
+    assert_kkt_optimal(cfg, q, J, r, p_e, p_s, res.dq_rad)
+    assert gap_bound(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-9
+
+
+def test_a_rejected_answer_is_solved_again_by_the_retry_solvers(monkeypatch: pytest.MonkeyPatch) -> None:
+    q, J, p_e, p_s = state(Q_WORK)
+    r = np.array([0.0, 1.0, 0.0])
+    qp = AxisQp(AxisQpConfig(), Q_MIN, Q_MAX, QD_MAX, PERIOD_S)
+    good = qp.solve(q, J, r, p_e, p_s)
+    assert good.status == "optimal" and qp.n_retries == 0
+    assert len(qp._retries) == 2  # qrqp, then DAQP in proximal-point mode
+
+    def uncertified() -> None:  # feasible, but its gap bound says it may be 1e-3 above the optimum
+        qp._info[:] = (0.0, 1.0, 0.0, 0.03, 0.0, 0.0, 1e-3)
+
+    def raises() -> None:
+        raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(qp, "_eval", uncertified)
+    retries = qp._retries
+    for n_failing in (0, 1):  # the first retry answers, or fails and the second one answers
+        monkeypatch.setattr(qp, "_retries", tuple((b, raises if k < n_failing else e) for k, (b, e) in enumerate(retries)))
+        res = qp.solve(q, J, r, p_e, p_s)
+        assert res.status == "optimal" and not res.fallback and qp.n_retries == 1 + n_failing
+        assert np.allclose(res.v1, good.v1, atol=1e-9) and np.allclose(res.dq_rad, good.dq_rad, atol=1e-9)
+        assert res.active == good.active
+
+
 def test_solver_failures_are_rare_on_uniform_random_states() -> None:
     # DAQP misjudges ~0.1 % of random states as infeasible (degenerate vertices at dq = 0 with
-    # joints on or past their margins); on the realistic bench trajectory it never fails.
+    # joints on or past their margins) and the qrqp retry solves most of those; on the realistic
+    # bench trajectory neither fails.
     rng = np.random.default_rng(2)
     n_failed = 0
     for planar in (True, False):
@@ -472,19 +604,7 @@ def test_matches_scipy_slsqp_on_random_instances() -> None:
         q, J, p_e, p_s = state(Q_MIN + rng.uniform(0.05, 0.95, 6) * (Q_MAX - Q_MIN))
         r = unit(rng.normal(size=3))
         res = qp.solve(q, J, r, p_e, p_s)
-        lbx, ubx = box(cfg, q)
-        A_eq, A_in, b_in, _ = rows(cfg, J, r, p_e, p_s)
-        H, g = cost_terms(cfg, J, r)
-        ref = minimize(
-            lambda x: 0.5 * x @ H @ x + g @ x,
-            np.zeros(6),
-            jac=lambda x: H @ x + g,
-            method="SLSQP",
-            bounds=list(zip(lbx, ubx)),
-            constraints=[{"type": "eq", "fun": lambda x: A_eq @ x, "jac": lambda x: A_eq},
-                         {"type": "ineq", "fun": lambda x: A_in @ x - b_in, "jac": lambda x: A_in}],
-            options={"ftol": 1e-15, "maxiter": 500},
-        )
+        ref = slsqp(cfg, q, J, r, p_e, p_s)
         assert ref.success
         assert np.allclose(res.dq_rad, ref.x, atol=1e-6), (res.dq_rad, ref.x)
 
