@@ -49,9 +49,13 @@ from controller.safety import Safety
 from controller.types import Command, Diagnostics, Fault, Measurement, StepResult
 from controller.vaf import ConstantLaw, LawOutput, ParameterLaw, VariableAdmittanceLaw
 
-_SENSOR_FAULTS = Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE | Fault.SENSOR_TIME
+_SENSOR_FAULTS = int(Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE | Fault.SENSOR_TIME)
+_STATE_NONFINITE, _STATE_RANGE, _TRACKING = int(Fault.STATE_NONFINITE), int(Fault.STATE_RANGE), int(Fault.TRACKING)
+_STATE_UNUSABLE = _STATE_NONFINITE | _STATE_RANGE  # no kinematics at such a q
+_CLOCK, _FORCE_LIMIT = int(Fault.CLOCK), int(Fault.FORCE_LIMIT)
 _GUARD_ITERATIONS = 8  # speed guard: rescaling attempts before it gives up and stands still
 _GUARD_SHRINK = 1e-6  # speed guard: aim this fraction below the cap
+_F64 = np.dtype(np.float64)
 _REAL_KINDS = "iuf"  # numpy dtype kinds a measurement array may have (not bool, complex, object, str)
 
 
@@ -90,9 +94,11 @@ class AdmittanceController:
         self._first_step = True  # the next step is the first after reset
         self._t_last_step_s = -math.inf  # time of the last step that commanded motion or held
         sc = config.safety
-        self._q_lo_tol = kinematics.q_min_rad - sc.joint_limit_tol_rad
-        self._q_hi_tol = kinematics.q_max_rad + sc.joint_limit_tol_rad
-        self._qd_tol = kinematics.qd_max_rad_s * sc.joint_speed_tol
+        self._q_lo_tol = (kinematics.q_min_rad - sc.joint_limit_tol_rad).tolist()
+        self._q_hi_tol = (kinematics.q_max_rad + sc.joint_limit_tol_rad).tolist()
+        self._qd_tol = (kinematics.qd_max_rad_s * sc.joint_speed_tol).tolist()
+        self._tracking_max_rad = sc.tracking_error_max_rad
+        self._clock_gap_s = sc.clock_max_gap_s
         self._p_e = np.zeros(3)
         self._f = np.zeros(3)
         self._law_out: LawOutput = self._law.last
@@ -167,23 +173,22 @@ class AdmittanceController:
         if parsed is None:
             return self._hold(self._t_prev_s, Fault.MALFORMED)
         t_s, w, t_sample_s, q, qd = parsed
-        faults = self._clock(t_s)
-        faults |= self._force.check(w, t_s - t_sample_s)
-        faults |= self._check_state(q, qd)
+        # Flags as plain ints on the 4 ms path (an IntFlag `|` runs Python code in enum.py); Fault() once, at the end.
+        faults = self._clock(t_s) | int(self._force.check(w, t_s - t_sample_s)) | self._check_state(q, qd)
 
         kin = None
-        if not faults & (Fault.STATE_NONFINITE | Fault.STATE_RANGE):
+        if not faults & _STATE_UNUSABLE:
             kin = self.kin.compute(q)
             self._p_e = kin.p_world_grip
         if kin is not None and not faults & _SENSOR_FAULTS:
             sample = self._force.update(w, kin.R_world_sensor)
             self._f = sample.f_world_N
             if self._safety.force_fault(math.hypot(*sample.f_raw_world_N.tolist())):
-                faults |= Fault.FORCE_LIMIT
+                faults |= _FORCE_LIMIT
         elif self._safety.force_latched:
-            faults |= Fault.FORCE_LIMIT
+            faults |= _FORCE_LIMIT
         if faults or kin is None:
-            return self._hold(t_s, faults)
+            return self._hold(t_s, Fault(faults))
 
         law = self._law.update(self._f, self._filter.velocity, q, kin)
         if not (0.0 < law.m_xy_kg < math.inf and 0.0 < law.d_xy_Ns_per_m < math.inf
@@ -205,7 +210,7 @@ class AdmittanceController:
         self._q_ref = out.q_ref_next_rad
         self._t_last_step_s = t_s
         diag = self._diagnostics(
-            t_s, out.v_achieved_m_s, law, faults, False, safe.speed_capped, safe.workspace_clipped, out.limited,
+            t_s, out.v_achieved_m_s, law, Fault.NONE, False, safe.speed_capped, safe.workspace_clipped, out.limited,
             out.status, guarded,
         )  # fmt: skip
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
@@ -217,34 +222,37 @@ class AdmittanceController:
             self._axis_qp.fail_solves = bool(axis_qp)
         self._joint_refs.fail_solves = bool(joint_refs)
 
-    def _clock(self, t_s: float) -> Fault:
+    def _clock(self, t_s: float) -> int:
         """CLOCK unless 0 < t - t_prev <= clock_max_gap_s (the first step after reset: any t >= the reset's)."""
         dt = t_s - self._t_prev_s
-        ok = dt > 0.0 and (dt <= self.config.safety.clock_max_gap_s or self._first_step)
+        ok = dt > 0.0 and (dt <= self._clock_gap_s or self._first_step)
         if math.isfinite(t_s):
             self._t_prev_s = t_s
             self._first_step = False
-        return Fault.NONE if ok and math.isfinite(t_s) else Fault.CLOCK
+            return 0 if ok else _CLOCK
+        return _CLOCK
 
-    def _check_state(self, q: np.ndarray, qd: np.ndarray) -> Fault:
-        """STATE_NONFINITE, STATE_RANGE (beyond a joint limit or speed), TRACKING (far from the reference)."""
-        values = q.tolist() + qd.tolist()
-        if not all(map(math.isfinite, values)):
-            return Fault.STATE_NONFINITE
-        faults = Fault.NONE
-        if (np.any(q < self._q_lo_tol) or np.any(q > self._q_hi_tol)
-                or np.any(np.abs(qd) > self._qd_tol)):  # fmt: skip
-            faults |= Fault.STATE_RANGE
-        if float(np.max(np.abs(q - self._q_ref))) > self.config.safety.tracking_error_max_rad:
-            faults |= Fault.TRACKING
+    def _check_state(self, q: np.ndarray, qd: np.ndarray) -> int:
+        """STATE_NONFINITE, STATE_RANGE (beyond a joint limit or speed), TRACKING (far from the reference).
+        One plain-float loop: at six joints it costs a fraction of the numpy calls."""
+        qs, qds = q.tolist(), qd.tolist()
+        if not all(map(math.isfinite, qs + qds)):
+            return _STATE_NONFINITE
+        faults = 0
+        tracking_max = self._tracking_max_rad
+        for x, v, lo, hi, v_max, r in zip(qs, qds, self._q_lo_tol, self._q_hi_tol, self._qd_tol, self._q_ref.tolist()):
+            if x < lo or x > hi or v > v_max or v < -v_max:
+                faults |= _STATE_RANGE
+            if x - r > tracking_max or r - x > tracking_max:
+                faults |= _TRACKING
         return faults
 
     def _speed_guard(self, kin_ref: KinematicState, out: JointRefResult) -> tuple[JointRefResult, bool]:
         """Scale the joint step down until the grip's chord and tangent speeds are within the cap."""
         step_max_m = self.config.safety.speed_max_m_s * self.config.period_s  # largest grip motion per period
-        p_ref = kin_ref.p_world_grip
-        tangent_m = float(np.linalg.norm(out.v_achieved_m_s)) * self.config.period_s  # |J_p qd| T, linear in alpha
-        chord_m = float(np.linalg.norm(self.kin.grip_position(out.q_ref_next_rad) - p_ref))
+        p_ref = kin_ref.p_world_grip.tolist()
+        tangent_m = math.hypot(*out.v_achieved_m_s.tolist()) * self.config.period_s  # |J_p qd| T, linear in alpha
+        chord_m = math.dist(self.kin.grip_position(out.q_ref_next_rad).tolist(), p_ref)
         if tangent_m <= step_max_m and chord_m <= step_max_m:
             return out, False
         tangent_unit_m = tangent_m  # the tangent step at alpha = 1 (it is linear in alpha)
@@ -252,7 +260,7 @@ class AdmittanceController:
         for _ in range(_GUARD_ITERATIONS):
             alpha *= step_max_m / step_m * (1.0 - _GUARD_SHRINK)  # the chord is nearly linear in alpha too
             q_try = self._q_ref + alpha * (out.q_ref_next_rad - self._q_ref)
-            chord_m = float(np.linalg.norm(self.kin.grip_position(q_try) - p_ref))
+            chord_m = math.dist(self.kin.grip_position(q_try).tolist(), p_ref)
             step_m = max(alpha * tangent_unit_m, chord_m)
             if step_m <= step_max_m:
                 break
@@ -300,7 +308,7 @@ def _finite_vector(name: str, value: np.ndarray, n: int) -> np.ndarray:
 
 def _real_vector(value: object, n: int) -> np.ndarray | None:
     """A float (n,) copy of `value` (an array or a sequence of real numbers), or None if it is not one."""
-    if type(value) is np.ndarray and value.dtype == np.float64:  # the fast path: what the loop sends
+    if type(value) is np.ndarray and value.dtype is _F64:  # the fast path: what the loop sends
         return value.copy() if value.shape == (n,) else None
     try:
         array = np.asarray(value)
@@ -313,6 +321,8 @@ def _real_vector(value: object, n: int) -> np.ndarray | None:
 
 def _real_time(value: object) -> float | None:
     """`value` as a float if it is a real number (NaN and inf included: the clock check judges them)."""
+    if type(value) is float:  # the fast path
+        return value
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         return None
     return float(value)

@@ -26,6 +26,8 @@ from controller.errors import SensorError
 from controller.types import Fault
 
 G_WORLD_M_S2 = np.array([0.0, 0.0, -9.81])  # gravity in W, the sim's convention [m/s²]
+_NONFINITE, _RANGE = int(Fault.SENSOR_NONFINITE), int(Fault.SENSOR_RANGE)
+_STALE, _TIME = int(Fault.SENSOR_STALE), int(Fault.SENSOR_TIME)
 _FUTURE_TOL_S = 1e-9  # a sample stamped later than the measurement by more than this is a fault [s]
 
 
@@ -72,21 +74,21 @@ class ForcePreprocessor:
     def check(self, w_sensor: np.ndarray, age_s: float) -> Fault:
         """Fault flags of one (6,) reading of age `age_s` = t - t_sample: non-finite values, outside the sensor
         range, too old (or a NaN age), or from the future (age < -1 ns: the sensor's clock or stamp is wrong)."""
-        fault = Fault.NONE
+        fault = 0  # a plain int until the end (IntFlag's `|` is slow Python code)
         values = w_sensor.tolist()
         if len(values) != 6 or not all(map(math.isfinite, values)):
-            fault |= Fault.SENSOR_NONFINITE
+            fault |= _NONFINITE
         else:
             fx, fy, fz, tx, ty, tz = values
             if max(abs(fx), abs(fy), abs(fz)) > self.cfg.range_force_N or max(
                 abs(tx), abs(ty), abs(tz)
             ) > self.cfg.range_torque_Nm:
-                fault |= Fault.SENSOR_RANGE
+                fault |= _RANGE
         if not age_s <= self.cfg.stale_timeout_s:  # also catches a NaN time stamp
-            fault |= Fault.SENSOR_STALE
+            fault |= _STALE
         elif age_s < -_FUTURE_TOL_S:
-            fault |= Fault.SENSOR_TIME
-        return fault
+            fault |= _TIME
+        return Fault(fault) if fault else Fault.NONE
 
     def update(self, w_sensor: np.ndarray, R_world_sensor: np.ndarray) -> ForceSample:
         """One period with a reading that passed `check`."""
