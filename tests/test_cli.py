@@ -17,31 +17,19 @@ from experiments.config_file import CampaignConfig
 REPO = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(autouse=True)
-def _in_tmp(tmp_path, monkeypatch):
-    """Run from a temporary folder: a command that starts by mistake writes nothing into the repository."""
-    monkeypatch.chdir(tmp_path)
+pytestmark = pytest.mark.usefixtures("in_tmp")  # tests/conftest.py
 
 
-def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
-    """(exit code, stdout, stderr) of `vaf argv` run in this process."""
-    try:
-        code = cli.main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
-
-def test_help_lists_the_commands(capsys):
-    code, out, _ = run_cli(["--help"], capsys)
+def test_help_lists_the_commands(run_cli, capsys):
+    code, out, _ = run_cli(["--help"])
     assert code == 0
     assert "campaign" in out and "bench" in out
-    code, out, _ = run_cli(["campaign", "--help"], capsys)
+    code, out, _ = run_cli(["campaign", "--help"])
     assert code == 0
     for flag in ("--out", "--volunteers", "--reps", "--seed", "--workers", "--quick", "--config"):
         assert flag in out
-    code, out, _ = run_cli(["bench", "--help"], capsys)
+    code, out, _ = run_cli(["bench", "--help"])
     assert code == 0 and "{sim,controller,qp}" in out
 
 
@@ -58,8 +46,8 @@ def test_help_lists_the_commands(capsys):
         (["simulate"], "argument COMMAND: invalid choice: 'simulate'"),
     ],
 )
-def test_bad_arguments_one_line_exit_2(capsys, argv, message):
-    code, out, err = run_cli(argv, capsys)
+def test_bad_arguments_one_line_exit_2(run_cli, capsys, argv, message):
+    code, out, err = run_cli(argv)
     assert code == 2
     assert message in err
     assert err.count("\n") == 1 and "Traceback" not in err and out == ""
@@ -80,25 +68,25 @@ def _config(tmp_path: Path, text: str) -> str:
         ("[sim]\ntare_s = 'long'\n", "sim.tare_s='long' must be a number"),
     ],
 )
-def test_bad_config_file_one_line_exit_2(tmp_path, capsys, text, message):
+def test_bad_config_file_one_line_exit_2(run_cli, tmp_path, capsys, text, message):
     path = _config(tmp_path, text)
-    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"])
     assert code == 2
     assert message in err and path in err
     assert err.count("\n") == 1
     assert not (tmp_path / "out").exists()  # nothing was started
 
 
-def test_missing_config_file(tmp_path, capsys):
+def test_missing_config_file(run_cli, tmp_path, capsys):
     missing = str(tmp_path / "nope.toml")
-    code, _, err = run_cli(["campaign", "--config", missing], capsys)
+    code, _, err = run_cli(["campaign", "--config", missing])
     assert code == 2 and err == f"vaf campaign: error: config file {missing!r} does not exist\n"
 
 
-def test_resume_into_a_different_campaign_is_refused(tmp_path, capsys):
+def test_resume_into_a_different_campaign_is_refused(run_cli, tmp_path, capsys):
     out = tmp_path / "run"
     prepare_dir(CampaignConfig().with_experiment(volunteers=2), out)
-    code, _, err = run_cli(["campaign", "--out", str(out), "--volunteers", "3", "--quiet"], capsys)
+    code, _, err = run_cli(["campaign", "--out", str(out), "--volunteers", "3", "--quiet"])
     assert code == 2
     assert "different configuration" in err and "experiment.volunteers: 3 vs 2" in err
 
@@ -112,13 +100,13 @@ def test_config_then_quick_then_flags(tmp_path):
     assert config_from_args(parse(["campaign"])).experiment.n_trials == 200
 
 
-def test_bench_passes_its_arguments_on(monkeypatch, capsys):
+def test_bench_passes_its_arguments_on(run_cli, monkeypatch, capsys):
     seen = []
     fake = types.ModuleType("fake_bench")
     fake.main = lambda argv: seen.append(argv) or 3
     monkeypatch.setitem(sys.modules, "fake_bench", fake)
     monkeypatch.setattr(cli, "BENCHMARKS", (*cli.BENCHMARKS, ("fake", "fake_bench")))
-    code, _, _ = run_cli(["bench", "fake", "--periods", "10", "-v"], capsys)
+    code, _, _ = run_cli(["bench", "fake", "--periods", "10", "-v"])
     assert code == 3 and seen == [["--periods", "10", "-v"]]
 
 

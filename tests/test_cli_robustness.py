@@ -22,20 +22,8 @@ NOT_UTF8 = "volunteer,technique\n0,VAF\xe9\n".encode("latin-1")  # text, but Lat
 WITH_NUL = b"volunteer,technique\n0,\x00VAF\n"  # UTF-8, but a NUL byte
 
 
-@pytest.fixture(autouse=True)
-def _in_tmp(tmp_path, monkeypatch):
-    """Run from a temporary folder: a command that starts by mistake writes nothing into the repository."""
-    monkeypatch.chdir(tmp_path)
+pytestmark = pytest.mark.usefixtures("in_tmp")  # tests/conftest.py
 
-
-def run_cli(argv: list[str], capsys) -> tuple[int, str, str]:
-    """(exit code, stdout, stderr) of `vaf argv` run in this process."""
-    try:
-        code = cli.main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 def assert_one_line_error(code: int, err: str, command: str, *names: str) -> None:
@@ -73,16 +61,16 @@ def _config(tmp_path: Path, text: str) -> str:
          ["experiment.p_goal_xy_m=[0.1, 0.75]", "out of the IRB140's reach", "reaches 0.", "(here 0.76 m)"]),
     ],
 )
-def test_unreachable_geometry_is_refused_before_anything_is_written(tmp_path, capsys, text, names):
+def test_unreachable_geometry_is_refused_before_anything_is_written(run_cli, tmp_path, capsys, text, names):
     path = _config(tmp_path, text)
-    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"], capsys)
+    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"])
     assert_one_line_error(code, err, "campaign", path, *names)
     assert not (tmp_path / "out").exists()
 
 
-def test_the_record_command_checks_the_same_geometry(tmp_path, capsys):
+def test_the_record_command_checks_the_same_geometry(run_cli, tmp_path, capsys):
     path = _config(tmp_path, "[experiment]\np_goal_xy_m = [5.0, 5.0]\n")
-    code, _, err = run_cli(["record", "--technique", "VAF", "--config", path, "--out", str(tmp_path / "r.rrd")], capsys)
+    code, _, err = run_cli(["record", "--technique", "VAF", "--config", path, "--out", str(tmp_path / "r.rrd")])
     assert_one_line_error(code, err, "record", "experiment.p_goal_xy_m=[5.0, 5.0]")
     assert not (tmp_path / "r.rrd").exists()
 
@@ -107,11 +95,11 @@ SWEEPS = {
 
 @pytest.mark.parametrize("command", list(SWEEPS))
 @pytest.mark.parametrize("where", ["a file", "under a file", "under /proc"])
-def test_out_must_be_a_folder_that_can_be_written(tmp_path, capsys, command, where):
+def test_out_must_be_a_folder_that_can_be_written(run_cli, tmp_path, capsys, command, where):
     a_file = tmp_path / "taken"
     a_file.write_text("not a folder\n")
     out = {"a file": a_file, "under a file": a_file / "results", "under /proc": Path("/proc/vaf-results")}[where]
-    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)])
     reason = "is an existing file" if where == "a file" else "is not a folder that can be written"
     assert_one_line_error(code, err, command, f"--out {str(out)!r} {reason}", "valid: a folder")
     assert a_file.read_text() == "not a folder\n"
@@ -125,11 +113,11 @@ def test_out_must_be_a_folder_that_can_be_written(tmp_path, capsys, command, whe
         ("/proc/vaf/x.rrd", "its folder '/proc/vaf' is not a folder that can be written"),
     ],
 )
-def test_record_out_must_be_a_file_that_can_be_written(tmp_path, capsys, out, message):
+def test_record_out_must_be_a_file_that_can_be_written(run_cli, tmp_path, capsys, out, message):
     (tmp_path / "folder.rrd").mkdir()
     (tmp_path / "taken").write_text("")
     out = out if out.startswith("/") else str(tmp_path / out)
-    code, _, err = run_cli(["record", "--technique", "VAF", "--out", out], capsys)
+    code, _, err = run_cli(["record", "--technique", "VAF", "--out", out])
     assert_one_line_error(code, err, "record", f"--out {out!r}", message.format(tmp=tmp_path))
 
 
@@ -146,18 +134,18 @@ def _campaign_dir(tmp_path: Path) -> Path:
 
 @pytest.mark.parametrize("content", [GARBAGE, NOT_UTF8, WITH_NUL], ids=["binary", "latin-1", "nul"])
 @pytest.mark.parametrize("name", [TRIALS_FILE, SERIES_FILE])
-def test_garbage_campaign_files_are_a_results_format_error(tmp_path, capsys, name, content):
+def test_garbage_campaign_files_are_a_results_format_error(run_cli, tmp_path, capsys, name, content):
     out = _campaign_dir(tmp_path)
     (out / name).write_bytes(content)
-    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)])
     assert_one_line_error(code, err, "campaign", str(out / name), "not a results file written by this code")
     assert (out / name).read_bytes() == content  # left as it was
 
 
-def test_a_garbage_config_toml_is_not_resumed(tmp_path, capsys):
+def test_a_garbage_config_toml_is_not_resumed(run_cli, tmp_path, capsys):
     out = _campaign_dir(tmp_path)
     (out / CONFIG_FILE).write_bytes(GARBAGE)
-    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)])
     assert_one_line_error(code, err, "campaign", f"cannot resume into {out}", "config.toml is not usable")
 
 
@@ -179,28 +167,28 @@ def _stability_dir(tmp_path: Path) -> Path:
 
 @pytest.mark.parametrize("content", [GARBAGE, NOT_UTF8, WITH_NUL], ids=["binary", "latin-1", "nul"])
 @pytest.mark.parametrize("command", ["unknown-goal", "stability"])
-def test_garbage_sweep_tables_are_a_results_format_error(tmp_path, capsys, command, content):
+def test_garbage_sweep_tables_are_a_results_format_error(run_cli, tmp_path, capsys, command, content):
     out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
     table = out / ("unknown_goal.csv" if command == "unknown-goal" else "stability.csv")
     table.write_bytes(content)
-    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)])
     assert_one_line_error(code, err, command, str(table), "not a results file written by this code")
     assert table.read_bytes() == content
 
 
 @pytest.mark.parametrize("command", ["unknown-goal", "stability"])
-def test_a_garbage_sweep_config_is_not_resumed(tmp_path, capsys, command):
+def test_a_garbage_sweep_config_is_not_resumed(run_cli, tmp_path, capsys, command):
     out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
     config = next(out.glob("*.config.toml"))
     config.write_bytes(GARBAGE)
-    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)])
     assert_one_line_error(code, err, command, f"cannot resume into {out}", str(config))
 
 
 # --- 4. a Ray address with no cluster --------------------------------------------------------------
 
 
-def test_a_ray_address_without_a_cluster_is_named(tmp_path, capsys, monkeypatch):
+def test_a_ray_address_without_a_cluster_is_named(run_cli, tmp_path, capsys, monkeypatch):
     pytest.importorskip("ray")
     import ray._private.services as services
 
@@ -212,7 +200,7 @@ def test_a_ray_address_without_a_cluster_is_named(tmp_path, capsys, monkeypatch)
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.setenv("RAY_TMPDIR", str(tmp_path / "ray"))  # no ray_current_cluster file from an earlier `ray start`
     code, _, err = run_cli([*CAMPAIGN, "--backend", "ray", "--address", "auto", "--workers", "1",
-                            "--out", str(tmp_path / "out")], capsys)
+                            "--out", str(tmp_path / "out")])
     assert_one_line_error(code, err, "campaign", "--address 'auto': no Ray cluster to connect to",
                           "Could not find any running Ray instance", "valid: the address of a running cluster")
     import ray
@@ -224,18 +212,18 @@ def test_a_ray_address_without_a_cluster_is_named(tmp_path, capsys, monkeypatch)
 
 
 @pytest.mark.slow
-def test_a_campaign_without_a_released_trial_reports_it_and_resumes_from_a_partial_user_config(tmp_path, capsys):
+def test_a_campaign_without_a_released_trial_reports_it_and_resumes_from_a_partial_user_config(run_cli, tmp_path, capsys):
     """Every trial ends at a 0.3 s time limit; the user's --config is partial, the folder's config.toml is complete."""
     path = _config(tmp_path, "[experiment]\nvolunteers = 1\nreps = 1\ntime_limit_s = 0.3\n")
     argv = ["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet", "--workers", "1"]
-    code, out, err = run_cli(argv, capsys)
+    code, out, err = run_cli(argv)
     assert code == 0, err
     text = (tmp_path / "out" / "summary.md").read_text()
     assert "No trial was released" in text and "## Controller events" in text
     assert len(list((tmp_path / "out" / "figures").glob("*.png"))) == 7
     written = tmp_path / "out" / CONFIG_FILE
     assert missing_keys(tomllib.loads(written.read_text()), CampaignConfig.load(written)) == []
-    code, out, err = run_cli(argv, capsys)
+    code, out, err = run_cli(argv)
     assert code == 0 and "0 trial(s) run, 4 already done" in out, err
 
 
@@ -267,29 +255,29 @@ def _assert_lists_the_lost_keys(err: str, lost: list[str]) -> None:
 
 
 @pytest.mark.parametrize("keep", [0.3, 0.9])
-def test_a_truncated_campaign_config_is_not_resumed(tmp_path, capsys, keep):
+def test_a_truncated_campaign_config_is_not_resumed(run_cli, tmp_path, capsys, keep):
     out = _campaign_dir(tmp_path)
     lost = _truncate(out / CONFIG_FILE, keep)
-    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)])
     assert_one_line_error(code, err, "campaign", f"cannot resume into {out}", "config.toml is incomplete, missing")
     _assert_lists_the_lost_keys(err, lost)
 
 
-def test_a_config_missing_only_its_last_line_is_not_resumed(tmp_path, capsys):
+def test_a_config_missing_only_its_last_line_is_not_resumed(run_cli, tmp_path, capsys):
     out = _campaign_dir(tmp_path)
     lines = (out / CONFIG_FILE).read_text().splitlines(keepends=True)
     (out / CONFIG_FILE).write_text("".join(lines[:-1]))
     key = lines[-1].split("=")[0].strip()
-    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)], capsys)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(out)])
     assert_one_line_error(code, err, "campaign", "missing 1 key(s): ", f".{key}; choose another --out")
 
 
 @pytest.mark.parametrize("command", ["unknown-goal", "stability"])
-def test_a_truncated_sweep_config_is_not_resumed(tmp_path, capsys, command):
+def test_a_truncated_sweep_config_is_not_resumed(run_cli, tmp_path, capsys, command):
     out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
     config = next(out.glob("*.config.toml"))
     lost = _truncate(config, 0.6)
-    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)], capsys)
+    code, _, err = run_cli([*SWEEPS[command], "--out", str(out)])
     assert_one_line_error(code, err, command, f"its {config.name} is incomplete, missing")
     _assert_lists_the_lost_keys(err, lost)
 
@@ -297,14 +285,14 @@ def test_a_truncated_sweep_config_is_not_resumed(tmp_path, capsys, command):
 # --- 7. controller configuration errors ---------------------------------------------------------------
 
 
-def test_a_controller_section_error_names_the_dotted_key(tmp_path, capsys):
+def test_a_controller_section_error_names_the_dotted_key(run_cli, tmp_path, capsys):
     path = _config(tmp_path, "[controllers.VAF.joint_refs]\nmargin_rad = 3.0\n")
-    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out")], capsys)
+    code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out")])
     assert_one_line_error(code, err, "campaign", "controllers.VAF.joint_refs.margin_rad=3.0 must be in [0, ")
     assert not (tmp_path / "out").exists()
 
 
-def test_a_config_error_found_only_by_building_the_controller_leaves_no_config_behind(tmp_path, capsys, monkeypatch):
+def test_a_config_error_found_only_by_building_the_controller_leaves_no_config_behind(run_cli, tmp_path, capsys, monkeypatch):
     from controller import controller as controller_module
 
     real_init = controller_module.AdmittanceController.__init__
@@ -315,19 +303,19 @@ def test_a_config_error_found_only_by_building_the_controller_leaves_no_config_b
         real_init(self, config, kinematics, law)
 
     monkeypatch.setattr(controller_module.AdmittanceController, "__init__", picky_init)
-    code, _, err = run_cli([*CAMPAIGN, "--out", str(tmp_path / "out")], capsys)
+    code, _, err = run_cli([*CAMPAIGN, "--out", str(tmp_path / "out")])
     assert_one_line_error(code, err, "campaign", "controllers.IAF-H.joint_refs.margin_rad=0.2 leaves no room")
     assert not (tmp_path / "out").exists()
-    code, _, err = run_cli(["record", "--technique", "VAF", "--out", str(tmp_path / "r.rrd")], capsys)
+    code, _, err = run_cli(["record", "--technique", "VAF", "--out", str(tmp_path / "r.rrd")])
     assert_one_line_error(code, err, "record", "controllers.IAF-H.joint_refs.margin_rad=0.2")
 
 
-def test_any_config_error_reaching_main_is_one_line(capsys, monkeypatch):
+def test_any_config_error_reaching_main_is_one_line(run_cli, capsys, monkeypatch):
     def run(args):
         raise ConfigError("joint_refs.margin_rad=0.5 must be below\nhalf the narrowest joint range")
 
     monkeypatch.setattr(campaign, "run", run)
-    code, _, err = run_cli(["campaign"], capsys)
+    code, _, err = run_cli(["campaign"])
     assert_one_line_error(code, err, "campaign", "joint_refs.margin_rad=0.5 must be below half the narrowest")
 
 
