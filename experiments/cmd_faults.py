@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.arguments import MAX_WORKERS, int_in
+from experiments.arguments import MAX_WORKERS, int_in, writable_dir
 
 HELP = "inject every fault kind into a VAF and an IAF-L trial: detected, held within the speed cap, reported?"
 DEFAULT_OUT = Path("results/faults")
@@ -37,13 +37,13 @@ def run(args: argparse.Namespace) -> int:
     from controller.config import ControllerConfig
 
     cfg = FaultCampaignConfig()
+    writable_dir(args.out)  # before 22 trials, not after
     n = len(cfg.kinds) * len(cfg.techniques)
     print(f"fault injection: {len(cfg.kinds)} kinds x {', '.join(cfg.techniques)} = {n} trials, fault at "
           f"{cfg.start_s:g} s, {args.workers} worker(s) -> {args.out}", flush=True)  # fmt: skip
     rows = run_fault_campaign(cfg, args.workers, progress=not args.quiet)
     cap = min(ControllerConfig.preset(t).safety.speed_max_m_s for t in cfg.techniques)
     v = verdict(rows, cap)
-    args.out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, args.out / CSV_FILE)
     (args.out / MD_FILE).write_text(render_markdown(cfg, rows, v), encoding="utf-8")
     print(markdown_table(rows))

@@ -90,6 +90,7 @@ SWEEPS = {
     "campaign": ["campaign", "--quiet"],
     "unknown-goal": ["unknown-goal", "--volunteers", "1", "--goals", "1", "--quiet"],
     "stability": ["stability", "--quick", "--quiet"],
+    "faults": ["faults", "--quiet"],
 }
 
 
