@@ -72,6 +72,7 @@ import numpy as np
 from controller.errors import ConfigError, ControllerError
 
 SOLVERS = ("daqp", "qrqp", "qpoases", "osqp")
+NLP_SOLVERS = ("nlp-ipopt", "nlp-sqp")  # the same problem with the zones at exact kinematics (axis_nlp.py)
 _WARM_STARTED = ("qrqp", "qpoases", "osqp")  # solvers that use x0 / lam_x0 / lam_g0
 # DAQP for a last retry: proximal-point iterations (H + eps I per subproblem) and a finer
 # singularity threshold on the LDL pivots (DAQP's default zero_tol is 1e-11).
@@ -132,8 +133,8 @@ class AxisQpConfig:
     hold_orientation: bool = True  # J_w dq = 0
 
     def __post_init__(self) -> None:
-        if self.solver not in SOLVERS:
-            raise ConfigError(f"solver={self.solver!r} is not supported; valid: {', '.join(SOLVERS)}")
+        if self.solver not in SOLVERS + NLP_SOLVERS:
+            raise ConfigError(f"solver={self.solver!r} is not supported; valid: {', '.join(SOLVERS + NLP_SOLVERS)}")
         for name in ("step_m", "horizon_s", "mu", "reach_radius_m"):
             value = getattr(self, name)
             if not (value > 0.0 and math.isfinite(value)):

@@ -39,7 +39,8 @@ import math
 import numpy as np
 
 from controller.admittance import AdmittanceFilter
-from controller.axis_qp import AxisQp
+from controller.axis_nlp import AxisNlp
+from controller.axis_qp import NLP_SOLVERS, AxisQp
 from controller.config import ControllerConfig
 from controller.errors import ControllerError, StateError
 from controller.force import ForcePreprocessor
@@ -74,7 +75,7 @@ class AdmittanceController:
         self._joint_refs = JointReferenceGenerator(config.joint_refs, *limits, T)
         adm = config.admittance
         self._law: ParameterLaw
-        self._axis_qp: AxisQp | None = None
+        self._axis_qp: AxisQp | AxisNlp | None = None
         if law is not None:
             self._law = law
         elif adm.law == "constant":
@@ -83,7 +84,10 @@ class AdmittanceController:
             else:
                 self._law = ConstantLaw(adm.m_kg, adm.d_Ns_per_m, adm.m_kg, adm.d_Ns_per_m)
         else:
-            qp = AxisQp(config.qp, *limits, T) if config.vaf.constraint_qp else None
+            qp: AxisQp | AxisNlp | None = None
+            if config.vaf.constraint_qp:
+                axis_solver = AxisNlp if config.qp.solver in NLP_SOLVERS else AxisQp
+                qp = axis_solver(config.qp, *limits, T)
             self._axis_qp = qp
             self._law = VariableAdmittanceLaw(
                 config.vaf, adm.planar, adm.m_z_kg, adm.d_z_Ns_per_m, config.force.deadband_N, T, qp

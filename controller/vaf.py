@@ -25,6 +25,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from controller.axis_nlp import AxisNlp
 from controller.axis_qp import AxisQp
 from controller.config import VafConfig
 from controller.ellipsoid import Axes, asymmetric_damping, ellipsoid_parameter, principal_axes
@@ -98,7 +99,7 @@ class VariableAdmittanceLaw:
         d_z_Ns_per_m: float,
         deadband_N: float,
         period_s: float,
-        axis_qp: AxisQp | None,
+        axis_qp: AxisQp | AxisNlp | None,
     ) -> None:
         if cfg.constraint_qp and axis_qp is None:
             raise ConfigError("vaf.constraint_qp=True needs an AxisQp; pass one or set constraint_qp=False")
