@@ -30,6 +30,7 @@ BENCHMARKS = (
     ("sim", "experiments.bench_sim"),
     ("controller", "experiments.bench_controller"),
     ("qp", "experiments.bench_qp"),
+    ("axis-fidelity", "experiments.bench_axis_fidelity"),
 )
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
