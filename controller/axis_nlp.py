@@ -15,8 +15,9 @@ from the MJCF):
 A zone the state already violates may not get deeper, as in the QP, so dq = 0 stays feasible. Solvers:
 "nlp-ipopt" (interior point) and "nlp-sqp" (CasADi's sqpmethod with qrqp inside), both warm-started from
 the previous period's answer, iteration-capped, built once and called through `Function.buffer()`. An
-answer is accepted when it is finite and violates no constraint by more than 1e-6; otherwise the axis
-falls back exactly as the QP's does ("fallback_solver_failed"). The same `AxisQpResult` comes back.
+answer is accepted when it is finite, violates no constraint by more than 1e-6 and is stationary (the
+gradient of the Lagrangian with the solver's multipliers below 1e-6: an iteration cap that stopped the
+solver early shows there); otherwise the axis falls back as the QP's does ("fallback_solver_failed"). The same `AxisQpResult` comes back.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from controller.errors import ConfigError, ControllerError
 
 _N_JOINTS = 6
 _MAX_ITER = {"nlp-ipopt": 50, "nlp-sqp": 20}
+_STATIONARITY_TOL = 1e-6  # |grad L|_inf at the answer; the cost is O(1) (misfit in steps delta)
 
 
 def nlpsol_plugin(solver: str) -> tuple[str, dict[str, Any]]:
@@ -89,7 +91,7 @@ class AxisNlp:
         self._q, self._r = self._p[0:6], self._p[6:9]
         self._x0, self._lam_x0, self._lam_g0 = np.zeros(6), np.zeros(6), np.zeros(n_g)
         self._dq, self._lam_x, self._lam_g = np.zeros(6), np.zeros(6), np.zeros(n_g)
-        self._info = np.zeros(5)  # v_hat (3), |v|, worst violation
+        self._info = np.zeros(6)  # v_hat (3), |v|, worst violation, stationarity residual
         self._buffer, self._eval = function.buffer()
         for i, array in enumerate((self._p, self._x0, self._lam_x0, self._lam_g0)):
             self._buffer.set_arg(i, memoryview(array))
@@ -131,8 +133,9 @@ class AxisNlp:
             self._eval()
         except RuntimeError:
             return self._fallback("fallback_solver_failed", t0)
-        v_hat_x, v_hat_y, v_hat_z, v_norm, violation = self._info.tolist()
-        if not (math.isfinite(v_norm) and violation <= _VIOLATION_TOL and np.all(np.isfinite(self._dq))):
+        v_hat_x, v_hat_y, v_hat_z, v_norm, violation, stationarity = self._info.tolist()
+        if not (math.isfinite(v_norm) and violation <= _VIOLATION_TOL and stationarity <= _STATIONARITY_TOL
+                and np.all(np.isfinite(self._dq))):  # fmt: skip
             self.reset_warm_start()
             return self._fallback("fallback_solver_failed", t0)
         self._x0[:] = self._dq
@@ -214,8 +217,16 @@ def _build(
     v_norm = ca.norm_2(v_x)
     g_x = ca.substitute(g, dq, x)
     violation = ca.mmax(ca.vertcat(lbx - x, x - ubx, lbg - g_x, g_x - ubg, 0.0))
+    # Stationarity of the Lagrangian with the solver's multipliers (CasADi's sign convention:
+    # grad f + J_gᵀ lam_g + lam_x = 0): an iteration-capped solve that stopped early shows here.
+    lam_x, lam_g = ca.SX.sym("lam_x", _N_JOINTS), ca.SX.sym("lam_g", g.shape[0])
+    f_x = ca.substitute(cost, dq, x)
+    stationarity = ca.norm_inf(ca.gradient(f_x, x) + ca.mtimes(ca.jacobian(g_x, x).T, lam_g) + lam_x)
     # densify: a buffer writes only structural nonzeros (planar v_z is one), which would shift the entries
-    post = ca.Function("axis_nlp_post", [P, x], [ca.densify(ca.vertcat(v_x / ca.fmax(v_norm, 1e-300), v_norm, violation))])
+    post = ca.Function(
+        "axis_nlp_post", [P, x, lam_x, lam_g],
+        [ca.densify(ca.vertcat(v_x / ca.fmax(v_norm, 1e-300), v_norm, violation, stationarity))],
+    )  # fmt: skip
 
     P_mx = ca.MX.sym("P", 9)
     x0, lam_x0, lam_g0 = ca.MX.sym("x0", 6), ca.MX.sym("lam_x0", 6), ca.MX.sym("lam_g0", g.shape[0])
@@ -225,7 +236,7 @@ def _build(
     function = ca.Function(
         "axis_nlp_step",
         [P_mx, x0, lam_x0, lam_g0],
-        [sol["x"], sol["lam_x"], sol["lam_g"], post(P_mx, sol["x"])],
+        [sol["x"], sol["lam_x"], sol["lam_g"], post(P_mx, sol["x"], sol["lam_x"], sol["lam_g"])],
         ["P", "x0", "lam_x0", "lam_g0"],
         ["dq", "lam_x", "lam_g", "info"],
     )

@@ -1,14 +1,28 @@
-"""Time AxisQp.solve and JointReferenceGenerator.step, per QP solver, on a realistic trajectory.
+"""Time AxisQp.solve and JointReferenceGenerator.step, per QP solver, and AxisNlp.solve, per NLP solver.
 
 The grip is driven around the robot's column in the horizontal plane (z held), at up to 0.3 m/s:
 it sweeps +-70 deg about the base axis while its distance from the column axis swings between
 0.27 and 0.59 m, moved by the joint reference generator itself on the real Kinematics (a perfect
 servo). The axis reference r points at a goal on the far side of the column, so near the keep-out
 cylinder the column constraint acts. Every solver then replays the same recorded states; each
-public call is timed with perf_counter_ns (garbage collection off). The last line printed is a
-JSON object.
+public call is timed with perf_counter_ns (garbage collection off).
 
-    python -m experiments.bench_qp [--calls N] [--solvers daqp,qrqp,...]
+Random states (--states, seeded): half uniform in the joint ranges (5-95 %) with a uniform random r
+(many of them start inside a zone: relaxed constraints), half with the grip within 3 cm of the column
+(tool down, any azimuth within +-150 deg, z 0.3-0.6 m) and r pushing into it with a random sideways
+part. Every solver is reset (cold start) before each random state; the trajectory is replayed warm.
+
+The NLP rows (controller/axis_nlp.py: the zones at exact kinematics) are judged against the 4 ms
+control period, not against the QP's microseconds: the share of solves within 4 ms and within 1 ms, and
+MET/MISSED for p99 <= 4 ms and for the worst solve <= 4 ms. Iteration counts: the buffered call keeps no
+nlpsol stats, so an evenly spaced subsample (--iter-sample per set) is replayed on the side through the
+same nlpsol, called plainly with the same parameters, bounds and warm start, whose stats() then give
+iter_count; the slowest solve of each set is replayed too (its iterations, and its time again: a count at
+the cap, or a busy machine). Each NLP solver's v1 is compared with the DAQP QP's v1 over the random states
+(both "optimal"), in groups: near the column, uniform starting outside every zone, uniform starting inside
+one. The last line printed is a JSON object.
+
+    python -m experiments.bench_qp [--calls N] [--states N] [--nlp-calls N] [--solvers daqp,nlp-sqp,...]
 """
 
 import argparse
@@ -16,13 +30,17 @@ import gc
 import json
 import math
 import time
+from collections.abc import Sequence
 from typing import NamedTuple
 
+import casadi as ca
 import numpy as np
 
-from controller.axis_qp import SOLVERS, AxisQp, AxisQpConfig
+from controller.axis_nlp import AxisNlp
+from controller.axis_qp import NLP_SOLVERS, SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
+from controller.casadi_kinematics import CasadiKinematics
 from controller.joint_refs import JointRefConfig, JointReferenceGenerator
-from controller.kinematics import Kinematics
+from controller.kinematics import Kinematics, KinematicsError
 
 T_S = 0.004
 RADIUS_M = 0.43  # mean distance from the column axis, +-RADIUS_SWING_M
@@ -30,6 +48,12 @@ RADIUS_SWING_M = 0.16
 HEIGHT_M = 0.45
 SWEEP_RAD = math.radians(70.0)  # about the base axis, one round trip per SWEEP_PERIOD_S
 SWEEP_PERIOD_S = 20.0
+
+STATES_SEED = 2024
+NEAR_COLUMN_M = 0.03  # near-column random states: grip within this of the keep-out cylinder
+NLP_BUDGET_US = T_S * 1e6  # an NLP solve must fit in the control period
+NLP_FAST_US = 1000.0  # the second share reported: solves within 1 ms
+ITER_SAMPLE = 200  # solves per set replayed on the side for iteration counts
 
 
 class Sample(NamedTuple):
@@ -41,6 +65,18 @@ class Sample(NamedTuple):
     p_world_shoulder: np.ndarray
     r: np.ndarray
     v_m_s: np.ndarray
+
+
+class State(NamedTuple):
+    """One random axis problem: AxisQp.solve's arguments, and which family it was drawn from."""
+
+    q_rad: np.ndarray
+    J_grip: np.ndarray
+    p_world_grip: np.ndarray
+    p_world_shoulder: np.ndarray
+    r: np.ndarray
+    near_column: bool
+    inside_zone: bool  # the grip starts inside the column or beyond the reach sphere (floor too if not planar)
 
 
 class Timing(NamedTuple):
@@ -77,13 +113,47 @@ def record(kin: Kinematics, n: int) -> list[Sample]:
     return samples
 
 
-def timing(ns: list[int]) -> Timing:
+def random_states(kin: Kinematics, n: int, cfg: AxisQpConfig, seed: int = STATES_SEED) -> list[State]:
+    """n seeded random axis problems: the first n - n//2 uniform in the joint ranges, the rest near the column."""
+    column_radius_m = cfg.column_radius_m
+    rng = np.random.default_rng(seed)
+    span = kin.q_max_rad - kin.q_min_rad
+    states = []
+
+    def add(q: np.ndarray, r: np.ndarray, near_column: bool) -> None:
+        st = kin.compute(q)
+        p, p_s = st.p_world_grip, st.p_world_shoulder
+        inside = (math.hypot(p[0], p[1]) < cfg.column_radius_m or float(np.linalg.norm(p - p_s)) > cfg.reach_radius_m
+                  or (not cfg.planar and p[2] < cfg.z_min_m))
+        states.append(State(q, st.J_grip.copy(), p.copy(), p_s.copy(), r / np.linalg.norm(r), near_column, inside))
+
+    for _ in range(n - n // 2):
+        add(kin.q_min_rad + rng.uniform(0.05, 0.95, 6) * span, rng.normal(size=3), False)
+    while len(states) < n:
+        azimuth = rng.uniform(-1.0, 1.0) * math.radians(150.0)
+        rho = column_radius_m + rng.uniform(0.0, NEAR_COLUMN_M)
+        radial = np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
+        tangent = np.array([-radial[1], radial[0], 0.0])
+        p = rho * radial + np.array([0.0, 0.0, rng.uniform(0.3, 0.6)])
+        c, s = radial[0], radial[1]
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.diag([-1.0, 1.0, -1.0])  # tool down
+        seed_q = kin.home_q_rad.copy()
+        seed_q[0] = azimuth
+        try:
+            q = kin.inverse_kinematics(p, R, seed_q)
+        except KinematicsError:
+            continue  # an unreachable draw: draw again
+        add(q, -radial + rng.uniform(-1.0, 1.0) * tangent, True)
+    return states
+
+
+def timing(ns: Sequence[int]) -> Timing:
     us = np.array(ns) * 1e-3
     return Timing(float(np.median(us)), float(np.percentile(us, 99)), float(us.max()))
 
 
-def bench_solver(solver: str, kin: Kinematics, samples: list[Sample]) -> dict:
-    """Replay the samples through both calls with this solver."""
+def bench_solver(solver: str, kin: Kinematics, samples: list[Sample], states: list[State]) -> dict:
+    """Replay the samples through both calls with this solver, then AxisQp.solve on the random states."""
     limits = (kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S)
     qp = AxisQp(AxisQpConfig(solver=solver), *limits)
     gen = JointReferenceGenerator(JointRefConfig(solver=solver), *limits)
@@ -106,30 +176,249 @@ def bench_solver(solver: str, kin: Kinematics, samples: list[Sample]) -> dict:
             n_limited += out.limited
     finally:
         gc.enable()
+    random_ns, random_results = replay_states(qp, states)
     return {
         "axis_qp_us": timing(qp_ns)._asdict(),
         "joint_refs_us": timing(ref_ns)._asdict(),
         "axis_qp_status": statuses,
         "axis_qp_active": active,
         "joint_refs_limited": n_limited,
+        "random_axis_qp_us": timing(random_ns)._asdict() if states else None,
+        "random_axis_qp_status": count_statuses(random_results),
+        "_random_results": random_results,  # for the angle comparison; dropped before the JSON line
     }
 
 
+def replay_states(solver: AxisQp | AxisNlp, states: list[State]) -> tuple[list[int], list[AxisQpResult]]:
+    """Each random state solved from a cold start (reset() before it, outside the timed call)."""
+    ns, results = [], []
+    gc.disable()
+    try:
+        for s in states:
+            solver.reset()
+            t0 = time.perf_counter_ns()
+            res = solver.solve(s.q_rad, s.J_grip, s.r, s.p_world_grip, s.p_world_shoulder)
+            ns.append(time.perf_counter_ns() - t0)
+            results.append(res)
+    finally:
+        gc.enable()
+    return ns, results
+
+
+def count_statuses(results: Sequence[AxisQpResult]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for res in results:
+        out[res.status] = out.get(res.status, 0) + 1
+    return out
+
+
+# --- NLP rows ---
+
+
+class _WarmStart(NamedTuple):
+    """What one AxisNlp.solve started from, to replay it on the side."""
+
+    index: int
+    q_rad: np.ndarray
+    r: np.ndarray
+    x0: np.ndarray
+    lam_x0: np.ndarray
+    lam_g0: np.ndarray
+
+
+def _inner_functions(nlp: AxisNlp) -> tuple[ca.Function, ca.Function] | None:
+    """(nlpsol, bounds) called inside AxisNlp's step Function, found among its MX call instructions (None if
+    AxisNlp's graph no longer has that shape: then the iterations are skipped, the timings are unaffected)."""
+    step = getattr(nlp, "_function", None)  # the Function behind AxisNlp's buffer (private: a bench may peek)
+    if not isinstance(step, ca.Function) or not step.is_a("MXFunction"):
+        return None
+    solver = bounds = None
+    for k in range(step.n_instructions()):
+        if step.instruction_id(k) == ca.OP_CALL:
+            f = step.instruction_MX(k).which_function()
+            if f.is_a("Nlpsol"):
+                solver = f
+            elif f.name() == "axis_nlp_bounds":
+                bounds = f
+    return None if solver is None or bounds is None else (solver, bounds)
+
+
+def _iterations(nlp: AxisNlp, starts: list[_WarmStart], results: Sequence[AxisQpResult]) -> dict:
+    """Replay each recorded start through the plain nlpsol; its stats() give the iteration count."""
+    if not starts:
+        return {"n": 0}
+    inner = _inner_functions(nlp)
+    if inner is None:
+        return {"n": 0, "skipped": "AxisNlp's nlpsol or bounds Function not found"}
+    solver, bounds = inner
+    iters, returns, dq_diff, replay_ns = [], {}, 0.0, 0
+    for w in starts:
+        P = np.concatenate([w.q_rad, w.r])
+        lbx, ubx, lbg, ubg = bounds(P)
+        x0 = np.clip(w.x0, np.array(lbx).ravel(), np.array(ubx).ravel())
+        t0 = time.perf_counter_ns()
+        sol = solver(x0=x0, p=P, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=w.lam_x0, lam_g0=w.lam_g0)
+        replay_ns = max(replay_ns, time.perf_counter_ns() - t0)
+        stats = solver.stats()
+        iters.append(int(stats["iter_count"]))
+        returns[stats["return_status"]] = returns.get(stats["return_status"], 0) + 1
+        res = results[w.index]
+        if res.status in ("optimal", "fallback_zero_step"):  # the bench's answer is this solve's x
+            dq_diff = max(dq_diff, float(np.abs(np.array(sol["x"]).ravel() - res.dq_rad).max()))
+    it = np.array(iters)
+    return {
+        "n": len(iters),
+        "median": float(np.median(it)),
+        "p99": float(np.percentile(it, 99)),
+        "max": int(it.max()),
+        "return_status": returns,
+        "replay_max_dq_diff_rad": dq_diff,  # ~0: the replay is the same solve as the timed one
+        "replay_max_us": replay_ns * 1e-3,  # a plain call (numpy <-> DM conversions included)
+    }
+
+
+def run_nlp(nlp: AxisNlp, problems: Sequence[Sample | State], cold: bool, n_iter_sample: int) -> dict:
+    """Time AxisNlp.solve over the problems (warm-started in sequence, or reset before each if cold)."""
+    keep_starts = all(hasattr(nlp, a) for a in ("_x0", "_lam_x0", "_lam_g0"))
+    ns, results, starts = [], [], []
+    gc.disable()
+    try:
+        for s in problems:
+            if cold:
+                nlp.reset()
+            if keep_starts:  # AxisNlp's warm-start arrays (private: read, never written), outside the timed call
+                starts.append((nlp._x0.copy(), nlp._lam_x0.copy(), nlp._lam_g0.copy()))
+            t0 = time.perf_counter_ns()
+            res = nlp.solve(s.q_rad, s.J_grip, s.r, s.p_world_grip, s.p_world_shoulder)
+            ns.append(time.perf_counter_ns() - t0)
+            results.append(res)
+    finally:
+        gc.enable()
+    n_sample = min(n_iter_sample, len(problems)) if keep_starts else 0
+    sample_at = sorted(set(np.linspace(0, len(problems) - 1, n_sample).round().astype(int).tolist()))
+    worst = int(np.argmax(ns))
+
+    def start(i: int) -> _WarmStart:
+        return _WarmStart(i, problems[i].q_rad, problems[i].r, *starts[i])
+
+    iterations = _iterations(nlp, [start(i) for i in sample_at], results)
+    worst_solve = {"index": worst, "us": ns[worst] * 1e-3, "status": results[worst].status}
+    if keep_starts and (replay := _iterations(nlp, [start(worst)], results))["n"]:
+        worst_solve |= {"iter_count": replay["max"], "return_status": next(iter(replay["return_status"])),
+                        "replay_us": replay["replay_max_us"]}
+    us = np.array(ns) * 1e-3
+    statuses = count_statuses(results)
+    t = timing(ns)
+    return {
+        "n": len(ns),
+        "us": t._asdict(),
+        "share_within_4ms": float(np.mean(us <= NLP_BUDGET_US)),
+        "share_within_1ms": float(np.mean(us <= NLP_FAST_US)),
+        "p99_within_4ms": t.p99_us <= NLP_BUDGET_US,
+        "worst_within_4ms": t.max_us <= NLP_BUDGET_US,
+        "status": statuses,
+        "non_optimal": len(results) - statuses.get("optimal", 0),
+        "iterations": iterations,
+        "worst_solve": worst_solve,  # replayed alone: an iteration count at the cap, or a slow machine
+        "_results": results,
+    }
+
+
+def angle_stats(nlp_results: Sequence[AxisQpResult], qp_results: Sequence[AxisQpResult], states: list[State]) -> dict:
+    """Angle [deg] between the NLP's and the QP's v1 where both are optimal: all states, the uniform ones that start
+    outside every zone, those that start inside one (there the exact and the linearised "no deeper" differ most),
+    and those near the column."""
+    out = {}
+    groups = {
+        "all": lambda s: True,
+        "uniform_outside_zones": lambda s: not s.near_column and not s.inside_zone,
+        "uniform_inside_a_zone": lambda s: not s.near_column and s.inside_zone,
+        "near_column": lambda s: s.near_column,
+    }
+    for key, keep in groups.items():
+        deg = [
+            math.degrees(math.acos(min(1.0, max(-1.0, float(np.dot(a.v1, b.v1))))))
+            for a, b, s in zip(nlp_results, qp_results, states, strict=True)
+            if keep(s) and a.status == "optimal" and b.status == "optimal"
+        ]
+        d = np.array(deg)
+        out[key] = {"n": len(deg), **({"median": float(np.median(d)), "p99": float(np.percentile(d, 99)),
+                                      "max": float(d.max())} if deg else {})}
+    return out
+
+
+def bench_nlp(solver: str, kin: Kinematics, casadi_kin: CasadiKinematics, samples: list[Sample],
+              states: list[State], qp_random: Sequence[AxisQpResult] | None, n_iter_sample: int) -> dict:
+    """AxisNlp.solve over the trajectory (warm) and the random states (cold), with the angle to DAQP's v1."""
+    nlp = AxisNlp(AxisQpConfig(solver=solver), kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S, casadi_kin)
+    out = {"trajectory": run_nlp(nlp, samples, False, n_iter_sample)}
+    if states:
+        out["random"] = run_nlp(nlp, states, True, n_iter_sample)
+        if qp_random is not None:
+            out["angle_to_daqp_deg"] = angle_stats(out["random"]["_results"], qp_random, states)
+    return out
+
+
+def _verdict(ok: bool) -> str:
+    return "MET" if ok else "MISSED"
+
+
+def _print_nlp_row(solver: str, label: str, row: dict) -> None:
+    u, it = row["us"], row["iterations"]
+    if it["n"]:
+        unsuccessful = {k: v for k, v in it["return_status"].items() if k != "Solve_Succeeded"}
+        iters = (f"iter median {it['median']:.0f} p99 {it['p99']:.0f} max {it['max']} "
+                 f"(of {it['n']} replayed; unsuccessful {unsuccessful})")
+    else:
+        iters = f"iter - ({it['skipped']})" if "skipped" in it else "iter -"
+    w = row["worst_solve"]
+    if "iter_count" in w:
+        iters += (f"; worst solve: {w['iter_count']} iter, {w['return_status']}, {w['status']}, "
+                  f"{w['replay_us']:.0f} µs replayed")
+    print(
+        f"{solver:9s} {label:10s} {row['n']:6d} solves  {u['median_us']:7.1f} / {u['p99_us']:7.1f} / {u['max_us']:8.1f}   "
+        f"<=4ms {100 * row['share_within_4ms']:6.2f} %  <=1ms {100 * row['share_within_1ms']:6.2f} %   "
+        f"p99 vs 4 ms {_verdict(row['p99_within_4ms']):6s} worst vs 4 ms {_verdict(row['worst_within_4ms']):6s}  "
+        f"non-optimal {row['non_optimal']} {row['status']}  {iters}"
+    )
+
+
+def _strip_private(d: dict) -> dict:
+    return {k: _strip_private(v) if isinstance(v, dict) else v for k, v in d.items() if not k.startswith("_")}
+
+
 def main(argv: list[str] | None = None) -> None:
+    all_solvers = SOLVERS + NLP_SOLVERS
     parser = argparse.ArgumentParser(prog="vaf bench qp", description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--calls", type=int, default=10_000, help="periods to record and replay (>= 1)")
-    parser.add_argument("--solvers", default=",".join(SOLVERS), help=f"comma-separated subset of {','.join(SOLVERS)}")
+    parser.add_argument("--states", type=int, default=1_000, help="random states, half near the column (>= 0)")
+    parser.add_argument("--nlp-calls", type=int, default=None,
+                        help="NLP solvers replay only the first N periods of the trajectory (default: all --calls)")
+    parser.add_argument("--iter-sample", type=int, default=ITER_SAMPLE,
+                        help="NLP solves per set replayed on the side for iteration counts (>= 0)")
+    parser.add_argument("--solvers", default=",".join(all_solvers), help=f"comma-separated subset of {','.join(all_solvers)}")
     args = parser.parse_args(argv)
     solvers = [s for s in args.solvers.split(",") if s]
-    unknown = [s for s in solvers if s not in SOLVERS]
-    if unknown or args.calls < 1:
-        parser.error(f"need --calls >= 1 and solvers among {', '.join(SOLVERS)}; got {args.calls}, {unknown}")
+    unknown = [s for s in solvers if s not in all_solvers]
+    nlp_calls = args.calls if args.nlp_calls is None else args.nlp_calls
+    if unknown or args.calls < 1 or args.states < 0 or not 1 <= nlp_calls <= args.calls or args.iter_sample < 0:
+        parser.error(
+            f"need --calls >= 1, --states >= 0, 1 <= --nlp-calls <= --calls, --iter-sample >= 0 and solvers among "
+            f"{', '.join(all_solvers)}; got {args.calls}, {args.states}, {nlp_calls}, {args.iter_sample}, {unknown}"
+        )
+    qp_solvers = [s for s in solvers if s in SOLVERS]
+    nlp_solvers = [s for s in solvers if s in NLP_SOLVERS]
     kin = Kinematics()
     samples = record(kin, args.calls)
+    states = random_states(kin, args.states, AxisQpConfig())
+    n_near = sum(s.near_column for s in states)
+    print(f"trajectory: {args.calls} periods; random states: {len(states)} ({len(states) - n_near} uniform in the joint "
+          f"ranges, {n_near} within {100 * NEAR_COLUMN_M:g} cm of the column pushing into it), each solved cold")
     results = {}
-    print(f"{args.calls} calls per solver (median / p99 / max, µs)")
-    for solver in solvers:
-        res = bench_solver(solver, kin, samples)
+    if qp_solvers:
+        print(f"QP: {args.calls} calls per solver on the trajectory, {len(states)} random states (median / p99 / max, µs)")
+    for solver in qp_solvers:
+        res = bench_solver(solver, kin, samples, states)
         results[solver] = res
         a, j = res["axis_qp_us"], res["joint_refs_us"]
         print(
@@ -137,7 +426,39 @@ def main(argv: list[str] | None = None) -> None:
             f"JointReferenceGenerator.step {j['median_us']:6.1f} / {j['p99_us']:6.1f} / {j['max_us']:7.1f}   "
             f"status {res['axis_qp_status']}  active {res['axis_qp_active']}  limited {res['joint_refs_limited']}"
         )
-    summary = {"calls": args.calls, "period_s": T_S, "solvers": results}
+        if states:
+            ra = res["random_axis_qp_us"]
+            print(f"{'':8s} random states: AxisQp.solve {ra['median_us']:6.1f} / {ra['p99_us']:6.1f} / {ra['max_us']:7.1f}   "
+                  f"status {res['random_axis_qp_status']}")
+    nlp_results = {}
+    if nlp_solvers:
+        qp_random = None
+        if states:  # the reference for the angles: DAQP's v1, solved here if daqp was not benchmarked
+            qp_random = results["daqp"]["_random_results"] if "daqp" in results else replay_states(
+                AxisQp(AxisQpConfig(solver="daqp"), kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S), states)[1]
+        casadi_kin = CasadiKinematics()
+        print(f"NLP: AxisNlp.solve, judged against the {NLP_BUDGET_US:g} µs control period "
+              f"(trajectory: first {nlp_calls} periods, warm; random: cold; median / p99 / max, µs; share of solves "
+              f"within 4 ms and 1 ms; iterations from a side replay of {args.iter_sample} evenly spaced solves per set)")
+        for solver in nlp_solvers:
+            res = bench_nlp(solver, kin, casadi_kin, samples[:nlp_calls], states, qp_random, args.iter_sample)
+            nlp_results[solver] = res
+            _print_nlp_row(solver, "trajectory", res["trajectory"])
+            if states:
+                _print_nlp_row(solver, "random", res["random"])
+            if "angle_to_daqp_deg" in res:
+                a = res["angle_to_daqp_deg"]
+                line = "   ".join(
+                    f"{key.replace('_', ' ')} (n {g['n']}) {g['median']:.3f} / {g['p99']:.3f} / {g['max']:.3f}"
+                    if g["n"] else f"{key.replace('_', ' ')} (n 0) -"
+                    for key, g in a.items()
+                )
+                print(f"{solver:9s} v1 vs DAQP QP v1, random states both optimal [deg, median / p99 / max]: {line}")
+    summary = {
+        "calls": args.calls, "period_s": T_S, "random_states": len(states), "random_states_near_column": n_near,
+        "solvers": _strip_private(results),
+        "nlp_calls": nlp_calls, "nlp_budget_us": NLP_BUDGET_US, "nlp_solvers": _strip_private(nlp_results),
+    }  # fmt: skip
     print(json.dumps(summary))
 
 

@@ -31,6 +31,7 @@ BENCHMARKS = (
     ("controller", "experiments.bench_controller"),
     ("qp", "experiments.bench_qp"),
     ("axis-fidelity", "experiments.bench_axis_fidelity"),
+    ("axis-campaign", "experiments.bench_axis_campaign"),
 )
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130

@@ -30,7 +30,7 @@ def test_help_lists_the_commands(run_cli, capsys):
     for flag in ("--out", "--volunteers", "--reps", "--seed", "--workers", "--quick", "--config"):
         assert flag in out
     code, out, _ = run_cli(["bench", "--help"])
-    assert code == 0 and "{sim,controller,qp}" in out
+    assert code == 0 and "{sim,controller,qp,axis-fidelity,axis-campaign}" in out
 
 
 @pytest.mark.parametrize(
