@@ -13,11 +13,15 @@ from the MJCF):
     reach:  s = reach_radius - |p(q + dq) - p_shoulder(q + dq)|
 
 A zone the state already violates may not get deeper, as in the QP, so dq = 0 stays feasible. Solvers:
-"nlp-ipopt" (interior point) and "nlp-sqp" (CasADi's sqpmethod with qrqp inside), both warm-started from
-the previous period's answer, iteration-capped, built once and called through `Function.buffer()`. An
+"nlp-ipopt" (interior point) and "nlp-sqp" (CasADi's sqpmethod with qrqp inside), iteration-capped, built
+once and called through `Function.buffer()`. Each solve starts from the previous period's answer, or, after
+a reset or a failed solve, from the linearised QP's answer (AxisQp, DAQP; SQP) or from dq = 0 (IPOPT,
+which wants an interior start). The QP is also the fallback: if
+the NLP's answer is not accepted, the QP's v1 is returned with status "fallback_qp" (the QP's own fallback
+statuses pass through when it has no answer either). An
 answer is accepted when it is finite, violates no constraint by more than 1e-6 and is stationary (the
 gradient of the Lagrangian with the solver's multipliers below 1e-6: an iteration cap that stopped the
-solver early shows there); otherwise the axis falls back as the QP's does ("fallback_solver_failed"). The same `AxisQpResult` comes back.
+solver early shows there); otherwise the QP's answer is used (above). The same `AxisQpResult` comes back.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from controller.axis_qp import (
+    AxisQp,
     _INPUT_MAX,
     _R_MIN,
     _VIOLATION_TOL,
@@ -99,14 +104,18 @@ class AxisNlp:
             self._buffer.set_res(i, memoryview(array))
         self._function = function  # keeps the buffer's Function alive
         self._v1_last = (1.0, 0.0, 0.0)
-        self.fail_solves = False  # fault injection, as AxisQp.fail_solves
+        self._warm = False  # x0/lam hold the previous period's accepted answer
+        # SQP starts cold from the QP's answer; the interior point starts from dq = 0 (always feasible,
+        # interior): started on the QP's active bounds it took 40 % longer (measured, `vaf bench qp`)
+        self._qp_start = cfg.solver == "nlp-sqp"
+        self._qp = AxisQp(AxisQpConfig(**{**_fields(cfg), "solver": "daqp"}), q_min, q_max, qd_max, period_s)
+        self.fail_solves = False  # fault injection, as AxisQp.fail_solves (the QP fallback fails too)
 
     def reset(self) -> None:
         """Forget the previous task: no warm start from it, and the fallback axis back to world x."""
-        self._x0[:] = 0.0
-        self._lam_x0[:] = 0.0
-        self._lam_g0[:] = 0.0
+        self.reset_warm_start()
         self._v1_last = (1.0, 0.0, 0.0)
+        self._qp.reset()
 
     def solve(
         self,
@@ -127,29 +136,45 @@ class AxisNlp:
         r_norm = math.hypot(rx, ry) if self.cfg.planar else math.sqrt(rx * rx + ry * ry + rz * rz)
         if not (float(np.abs(self._p).max()) < _INPUT_MAX and r_norm > _R_MIN):  # False for NaN too
             return self._fallback("fallback_bad_input", t0)
+        qp_res: AxisQpResult | None = None
+        if not self._warm and self._qp_start:  # start from the linearised problem's answer
+            self._qp.fail_solves = self.fail_solves
+            qp_res = self._qp.solve(q_rad, J_grip, r, p_world_grip, p_world_shoulder)
+            self._x0[:] = qp_res.dq_rad
+            self._lam_x0[:] = 0.0
+            self._lam_g0[:] = 0.0
         try:
             if self.fail_solves:
                 raise RuntimeError("injected solver failure")
             self._eval()
+            v_hat_x, v_hat_y, v_hat_z, v_norm, violation, stationarity = self._info.tolist()
+            accepted = (math.isfinite(v_norm) and violation <= _VIOLATION_TOL and stationarity <= _STATIONARITY_TOL
+                        and bool(np.all(np.isfinite(self._dq))))  # fmt: skip
         except RuntimeError:
-            return self._fallback("fallback_solver_failed", t0)
-        v_hat_x, v_hat_y, v_hat_z, v_norm, violation, stationarity = self._info.tolist()
-        if not (math.isfinite(v_norm) and violation <= _VIOLATION_TOL and stationarity <= _STATIONARITY_TOL
-                and np.all(np.isfinite(self._dq))):  # fmt: skip
+            accepted = False
+        if not accepted:
             self.reset_warm_start()
-            return self._fallback("fallback_solver_failed", t0)
+            if qp_res is None:
+                self._qp.fail_solves = self.fail_solves
+                qp_res = self._qp.solve(q_rad, J_grip, r, p_world_grip, p_world_shoulder)
+            self._v1_last = tuple(qp_res.v1.tolist())
+            status = "fallback_qp" if qp_res.status == "optimal" else qp_res.status
+            return qp_res._replace(status=status, fallback=True, solve_us=(perf_counter_ns() - t0) * 1e-3)
         self._x0[:] = self._dq
         self._lam_x0[:] = self._lam_x
         self._lam_g0[:] = self._lam_g
+        self._warm = True
         if v_norm < _ZERO_STEP_FRACTION * self.cfg.step_m:
             return self._fallback("fallback_zero_step", t0, self._dq.copy())
         self._v1_last = (v_hat_x, v_hat_y, v_hat_z)
         return AxisQpResult(np.array(self._v1_last), "optimal", False, (), (perf_counter_ns() - t0) * 1e-3, self._dq.copy())
 
     def reset_warm_start(self) -> None:
+        """The next solve starts from the QP's answer."""
         self._x0[:] = 0.0
         self._lam_x0[:] = 0.0
         self._lam_g0[:] = 0.0
+        self._warm = False
 
     def _fallback(self, status: str, t0: int, dq_rad: np.ndarray | None = None) -> AxisQpResult:
         """r_hat (planar: xy renormalised) if r is a usable direction, else the last v1 (as AxisQp)."""
@@ -161,6 +186,10 @@ class AxisNlp:
             self._v1_last = (rx / n, ry / n, rz / n)
         dq = np.zeros(6) if dq_rad is None else dq_rad
         return AxisQpResult(np.array(self._v1_last), status, True, (), (perf_counter_ns() - t0) * 1e-3, dq)
+
+
+def _fields(cfg: AxisQpConfig) -> dict[str, Any]:
+    return {f: getattr(cfg, f) for f in cfg.__dataclass_fields__}
 
 
 def _build(

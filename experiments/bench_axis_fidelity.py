@@ -4,7 +4,8 @@ For random joint states close to each zone of the axis problem (controller/axis_
 and a reference direction r pushing into it, both are solved and compared:
 - the angle between the QP's and the NLP's first axis v1 [deg] (median, p99, max);
 - the QP answer's violation of the EXACT zone at q + dq (what the linearisation lets through) [mm];
-- the NLP's solve time [µs] (median, p99, worst) and how many NLP solves were not "optimal".
+- the NLP's solve time [µs] (median, p99, worst; every state solved cold) and how many NLP solves were not
+  "optimal" (fell back to the QP's axis, or a zero step).
 Zones: column (grip within 3 cm outside the keep-out radius), reach (grip within 3 cm of the reach radius
 from the shoulder), floor (grip within 3 cm above z_min; the problem in 3D, planar = False, since the
 planar problem has no floor row) and wrist (|q5| within 3° above q5_min: a box bound, exact in both).
@@ -111,6 +112,8 @@ def run(states_per_zone: int, seed: int, solvers: Sequence[str]) -> list[ZoneSta
             angles, violations, times, not_optimal = [], [], [], 0
             for q, r in states:
                 st = kin.compute(q)
+                qp.reset()
+                nlp.reset()  # each state solved cold: the states are unrelated
                 a = qp.solve(q, st.J_grip, r, st.p_world_grip, st.p_world_shoulder)
                 b = nlp.solve(q, st.J_grip, r, st.p_world_grip, st.p_world_shoulder)
                 times.append(b.solve_us)

@@ -15,6 +15,7 @@ from typing import NamedTuple
 from sim.loop import PeriodRecord
 
 AXIS_QP_FAILED = "fallback_solver_failed"  # controller.axis_qp's status of a failed solve
+AXIS_NLP_FAILED = "fallback_qp"  # controller.axis_nlp's: the NLP failed and the linearised QP stood in
 JOINT_QP_FAILED = "failed"  # controller Diagnostics.joint_refs_status of a failed solve
 
 
@@ -25,7 +26,7 @@ class FaultSummary(NamedTuple):
     controller_fault_t_s: float  # when it came, since the loop started [s] (nan if none)
     fault_periods: int  # periods the controller held on a fault
     held_s: float  # time held on a fault [s]
-    axis_qp_failures: int  # periods whose axis QP solve failed (v1 fell back)
+    axis_qp_failures: int  # periods whose axis solve failed (v1 fell back; for an NLP axis: to the QP's)
     joint_qp_failures: int  # periods whose joint-reference QP failed (the joints braked)
     speed_guard_periods: int  # periods whose joint step the final speed check scaled down
 
@@ -60,7 +61,7 @@ class FaultTally:
             if not self._first:
                 self._first = fault_names(d.faults)
                 self._first_t_s = rec.t_s - (self._t0_s if self._t0_s is not None else rec.t_s)
-        if d.qp_status == AXIS_QP_FAILED:
+        if d.qp_status in (AXIS_QP_FAILED, AXIS_NLP_FAILED):
             self._axis_failures += 1
         if d.joint_refs_status == JOINT_QP_FAILED:
             self._joint_failures += 1

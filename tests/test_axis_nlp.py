@@ -109,3 +109,43 @@ def test_the_vaf_with_the_nlp_axis_guides_within_the_cap():
         assert np.linalg.norm(KIN.grip_position(res.command.q_ref_rad) - KIN.grip_position(q)) / T <= 0.25 + 1e-9
         q = res.command.q_ref_rad
     assert KIN.grip_position(q)[1] > 0.1  # it moved toward the goal side
+
+
+def test_a_failed_nlp_solve_falls_back_to_the_qp_axis_and_is_counted():
+    from sim.fault_tally import AXIS_NLP_FAILED
+
+    nlp = AxisNlp(AxisQpConfig(solver="nlp-sqp"), *LIMITS, T)
+    q = KIN.home_q_rad.copy()
+    r = [0.3, 1.0, 0.0]
+    qp_axis = solve(QP, q, r).v1
+
+    def broken() -> None:
+        raise RuntimeError("solver crashed")
+
+    nlp._eval = broken  # a solver that errs (not the fault-injection switch, which fails the QP too)
+    res = solve(nlp, q, r)
+    assert res.status == AXIS_NLP_FAILED and res.fallback and angle_deg(res.v1, qp_axis) < 1e-9
+
+
+def test_a_cold_start_begins_at_the_qp_answer_and_a_warm_one_at_the_last_answer():
+    nlp = AxisNlp(AxisQpConfig(solver="nlp-sqp"), *LIMITS, T)
+    q = KIN.inverse_kinematics(np.array([0.27, 0.05, 0.45]), np.diag([-1.0, 1.0, -1.0]), KIN.home_q_rad)
+    r = np.array([-1.0, 0.2, 0.0])
+    starts = []
+    real_eval = nlp._eval
+
+    def recording_eval() -> None:
+        starts.append(nlp._x0.copy())
+        real_eval()
+
+    nlp._eval = recording_eval
+    first = solve(nlp, q, r)
+    second = solve(nlp, q, r)
+    assert first.status == second.status == "optimal"
+    assert np.allclose(starts[0], solve(QP, q, r).dq_rad, atol=1e-12)  # cold: the QP's step
+    assert np.array_equal(starts[1], first.dq_rad)  # warm: the previous answer
+    nlp.reset()
+    solve(nlp, q, r)
+    assert np.allclose(starts[2], starts[0], atol=1e-12)  # cold again after a reset
+    ipopt = AxisNlp(AxisQpConfig(solver="nlp-ipopt"), *LIMITS, T)
+    assert solve(ipopt, q, r).status == "optimal" and not ipopt._qp_start  # interior start: dq = 0
