@@ -38,12 +38,12 @@ from controller.axis_qp import (
     _INPUT_MAX,
     _R_MIN,
     _VIOLATION_TOL,
-    _WRIST,
     _ZERO_STEP_FRACTION,
     NLP_SOLVERS,
     AxisQpConfig,
     AxisQpResult,
     check_joint_limits,
+    step_box,
 )
 from controller.casadi_kinematics import CasadiKinematics
 from controller.errors import ConfigError, ControllerError
@@ -208,17 +208,7 @@ def _build(
     p0, _, ps0, _ = kin.fk(q)
     p1, _, ps1, _ = kin.fk(q + dq)
 
-    step_max = qd_max * cfg.horizon_s
-    lb_pos = ca.fmin(q_min + cfg.margin_rad - q, 0.0)
-    ub_pos = ca.fmax(q_max - cfg.margin_rad - q, 0.0)
-    q5 = q[_WRIST]
-    upper_side = q5 >= 0.0
-    lb_wrist = ca.if_else(upper_side, ca.fmin(cfg.q5_min_rad - q5, 0.0), -math.inf)
-    ub_wrist = ca.if_else(upper_side, math.inf, ca.fmax(-cfg.q5_min_rad - q5, 0.0))
-    lbx = ca.fmax(lb_pos, -step_max)
-    ubx = ca.fmin(ub_pos, step_max)
-    lbx[_WRIST] = ca.fmax(lbx[_WRIST], lb_wrist)
-    ubx[_WRIST] = ca.fmin(ubx[_WRIST], ub_wrist)
+    lbx, ubx = step_box(cfg, q, q_min, q_max, qd_max)[-2:]  # the QP's box
 
     def slacks(p: ca.SX, p_s: ca.SX) -> list[ca.SX]:
         out = [ca.norm_2(p[0:2]) - cfg.column_radius_m]

@@ -315,6 +315,35 @@ class AxisQp:
         return AxisQpResult(np.array(self._v1_last), status, True, active, (perf_counter_ns() - t0) * 1e-3, dq)
 
 
+class StepBox(NamedTuple):
+    """The box on the look-ahead step dq (module docstring) and the pieces the active-set flags need."""
+
+    step_max: np.ndarray  # (6,) qd_max T_h [rad]
+    lb_pos: ca.SX  # (6,) joint margins, relaxed to "no deeper" inside them
+    ub_pos: ca.SX
+    upper_side: ca.SX  # q5 >= 0
+    lb_wrist: ca.SX
+    ub_wrist: ca.SX
+    lbx: ca.SX  # (6,) the box
+    ubx: ca.SX
+
+
+def step_box(cfg: AxisQpConfig, q: ca.SX, q_min: np.ndarray, q_max: np.ndarray, qd_max: np.ndarray) -> StepBox:
+    """The box bounds on dq at q (shared by the QP and the exact-kinematics NLP, axis_nlp.py)."""
+    step_max = qd_max * cfg.horizon_s
+    lb_pos = ca.fmin(q_min + cfg.margin_rad - q, 0.0)
+    ub_pos = ca.fmax(q_max - cfg.margin_rad - q, 0.0)
+    q5 = q[_WRIST]
+    upper_side = q5 >= 0.0
+    lb_wrist = ca.if_else(upper_side, ca.fmin(cfg.q5_min_rad - q5, 0.0), -math.inf)
+    ub_wrist = ca.if_else(upper_side, math.inf, ca.fmax(-cfg.q5_min_rad - q5, 0.0))
+    lbx = ca.fmax(lb_pos, -step_max)
+    ubx = ca.fmin(ub_pos, step_max)
+    lbx[_WRIST] = ca.fmax(lbx[_WRIST], lb_wrist)
+    ubx[_WRIST] = ca.fmin(ubx[_WRIST], ub_wrist)
+    return StepBox(step_max, lb_pos, ub_pos, upper_side, lb_wrist, ub_wrist, lbx, ubx)
+
+
 def _build(
     cfg: AxisQpConfig,
     q_min: np.ndarray,
@@ -337,17 +366,9 @@ def _build(
     v = J_p @ dq  # (3,) grip displacement [m], eq. 3.32
 
     # Box: joint margins (relaxed when already inside the margin), look-ahead speed, wrist.
-    step_max = qd_max * cfg.horizon_s
-    lb_pos = ca.fmin(q_min + cfg.margin_rad - q, 0.0)
-    ub_pos = ca.fmax(q_max - cfg.margin_rad - q, 0.0)
+    box = step_box(cfg, q, q_min, q_max, qd_max)
+    step_max, lb_pos, ub_pos, upper_side, lb_wrist, ub_wrist, lbx, ubx = box
     q5 = q[_WRIST]
-    upper_side = q5 >= 0.0
-    lb_wrist = ca.if_else(upper_side, ca.fmin(cfg.q5_min_rad - q5, 0.0), -math.inf)
-    ub_wrist = ca.if_else(upper_side, math.inf, ca.fmax(-cfg.q5_min_rad - q5, 0.0))
-    lbx = ca.fmax(lb_pos, -step_max)
-    ubx = ca.fmin(ub_pos, step_max)
-    lbx[_WRIST] = ca.fmax(lbx[_WRIST], lb_wrist)
-    ubx[_WRIST] = ca.fmin(ubx[_WRIST], ub_wrist)
 
     # Rows: equalities first, then zones n_jᵀ J_p dq >= min(-s_j, 0), then r_hatᵀ J_p dq >= 0.
     equalities = []
