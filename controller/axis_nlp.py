@@ -26,6 +26,7 @@ solver early shows there); otherwise the QP's answer is used (above). The same `
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from time import perf_counter_ns
 from typing import Any
@@ -43,6 +44,7 @@ from controller.axis_qp import (
     AxisQpConfig,
     AxisQpResult,
     check_joint_limits,
+    fallback_axis,
     step_box,
 )
 from controller.casadi_kinematics import CasadiKinematics
@@ -108,7 +110,7 @@ class AxisNlp:
         # SQP starts cold from the QP's answer; the interior point starts from dq = 0 (always feasible,
         # interior): started on the QP's active bounds it took 40 % longer (measured, `vaf bench qp`)
         self._qp_start = cfg.solver == "nlp-sqp"
-        self._qp = AxisQp(AxisQpConfig(**{**_fields(cfg), "solver": "daqp"}), q_min, q_max, qd_max, period_s)
+        self._qp = AxisQp(dataclasses.replace(cfg, solver="daqp"), q_min, q_max, qd_max, period_s)
         self.fail_solves = False  # fault injection, as AxisQp.fail_solves (the QP fallback fails too)
 
     def reset(self) -> None:
@@ -178,18 +180,9 @@ class AxisNlp:
 
     def _fallback(self, status: str, t0: int, dq_rad: np.ndarray | None = None) -> AxisQpResult:
         """r_hat (planar: xy renormalised) if r is a usable direction, else the last v1 (as AxisQp)."""
-        rx, ry, rz = self._r.tolist()
-        if self.cfg.planar:
-            rz = 0.0
-        n = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if math.isfinite(n) and n > _R_MIN:
-            self._v1_last = (rx / n, ry / n, rz / n)
+        self._v1_last = fallback_axis(self._r, self.cfg.planar, self._v1_last)
         dq = np.zeros(6) if dq_rad is None else dq_rad
         return AxisQpResult(np.array(self._v1_last), status, True, (), (perf_counter_ns() - t0) * 1e-3, dq)
-
-
-def _fields(cfg: AxisQpConfig) -> dict[str, Any]:
-    return {f: getattr(cfg, f) for f in cfg.__dataclass_fields__}
 
 
 def _build(

@@ -305,14 +305,21 @@ class AxisQp:
         self, status: str, active: tuple[str, ...], t0: int, dq_rad: np.ndarray | None = None
     ) -> AxisQpResult:
         """r_hat (planar: xy renormalised) if r is a usable direction, else the last v1."""
-        rx, ry, rz = self._r.tolist()
-        if self.cfg.planar:
-            rz = 0.0
-        r_norm = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if math.isfinite(r_norm) and r_norm > _R_MIN:
-            self._v1_last = (rx / r_norm, ry / r_norm, rz / r_norm)
+        self._v1_last = fallback_axis(self._r, self.cfg.planar, self._v1_last)
         dq = np.zeros(_N_JOINTS) if dq_rad is None else dq_rad
         return AxisQpResult(np.array(self._v1_last), status, True, active, (perf_counter_ns() - t0) * 1e-3, dq)
+
+
+def fallback_axis(r: np.ndarray, planar: bool, v1_last: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The axis when the solver gives none: r_hat (planar: its xy part renormalised) if r is a usable
+    direction, else the last good axis (shared by the QP and the NLP, axis_nlp.py)."""
+    rx, ry, rz = r.tolist()
+    if planar:
+        rz = 0.0
+    r_norm = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if math.isfinite(r_norm) and r_norm > _R_MIN:
+        return (rx / r_norm, ry / r_norm, rz / r_norm)
+    return v1_last
 
 
 class StepBox(NamedTuple):

@@ -304,16 +304,18 @@ class AdmittanceController:
 
 
 def _finite_vector(name: str, value: np.ndarray, n: int) -> np.ndarray:
+    """A float (n,) copy of `value` (the caller may keep it: reset stores q as the reference)."""
     array = _real_vector(value, n)
     if array is None or not np.all(np.isfinite(array)):
         raise ControllerError(f"{name} must be {n} finite real numbers, got {value!r}")
-    return array
+    return array.copy()
 
 
 def _real_vector(value: object, n: int) -> np.ndarray | None:
-    """A float (n,) copy of `value` (an array or a sequence of real numbers), or None if it is not one."""
+    """`value` as a float (n,) array (itself when it already is one: step only reads it within the period),
+    or None if it is not an array or sequence of n real numbers."""
     if type(value) is np.ndarray and value.dtype is _F64:  # the fast path: what the loop sends
-        return value.copy() if value.shape == (n,) else None
+        return value if value.shape == (n,) else None
     try:
         array = np.asarray(value)
     except (TypeError, ValueError):  # e.g. ragged sequences
