@@ -162,10 +162,13 @@ class SafetyConfig:
     # at most 0.017 rad at 12 ms of plant delay, 0.043 at 40 ms, 0.094 at 100 ms: raise it for longer delays
     tracking_error_max_rad: float = 0.2
     clock_max_gap_s: float = 0.05  # a measurement time more than this after the previous one: CLOCK fault [s]
+    # the enabling switch released this long, a force above the deadband is a SENSOR_BIAS fault [s]: time for the
+    # hand to come off the handle and for the low-pass filter to settle
+    hands_off_check_delay_s: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("speed_max_m_s", "force_limit_N", "force_release_N", "boundary_decel_m_s2", "cylinder_radius_m",
-                     "reach_radius_m", "reach_decel_m_s2", "speed_approach_s", "joint_limit_tol_rad", "tracking_error_max_rad", "clock_max_gap_s"):
+                     "reach_radius_m", "reach_decel_m_s2", "speed_approach_s", "joint_limit_tol_rad", "tracking_error_max_rad", "clock_max_gap_s", "hands_off_check_delay_s"):
             check_positive(name, getattr(self, name))
         if not self.speed_max_m_s <= SPEED_CAP_MAX_M_S:
             raise ConfigError(f"speed_max_m_s={self.speed_max_m_s!r} must be in (0, {SPEED_CAP_MAX_M_S}] m/s")

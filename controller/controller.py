@@ -29,6 +29,16 @@ period only: the next period compares with this one (finite times only), so afte
 controller re-synchronises within two periods, and a clock that really jumped is followed after one.
 The admittance filter always integrates over the configured period T, never over the measured time step.
 
+Enabling switch and the hands-off check (`Measurement.enabled`): a hand-guiding device has a three-position
+enabling switch (ISO 10218-1, hand guiding); while it is released the controller holds (no fault: nobody is
+guiding) and still reads the sensor. One force sensor cannot tell a bias that appears while the operator
+pushes (a shifted zero, a loose connector, a cable pulling on the flange) from the push itself; hands off it
+can: `safety.hands_off_check_delay_s` after the release (the hand comes off, the 15 Hz low-pass settles), a
+preprocessed force that is not zero (above the deadband, so it would move the robot with nobody on the
+handle) is a SENSOR_BIAS fault, latched until the sensor is tared again. The bias is found at the next release,
+not when it appears; while the operator holds the handle it acts as a push the operator feels (and
+counters), within every limit of this controller.
+
 `step` never raises for a bad measurement: whatever is wrong with it is a fault flag and a hold.
 """
 
@@ -53,7 +63,7 @@ from controller.vaf import ConstantLaw, LawOutput, ParameterLaw, VariableAdmitta
 _SENSOR_FAULTS = int(Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE | Fault.SENSOR_TIME)
 _STATE_NONFINITE, _STATE_RANGE, _TRACKING = int(Fault.STATE_NONFINITE), int(Fault.STATE_RANGE), int(Fault.TRACKING)
 _STATE_UNUSABLE = _STATE_NONFINITE | _STATE_RANGE  # no kinematics at such a q
-_CLOCK, _FORCE_LIMIT = int(Fault.CLOCK), int(Fault.FORCE_LIMIT)
+_CLOCK, _FORCE_LIMIT, _SENSOR_BIAS = int(Fault.CLOCK), int(Fault.FORCE_LIMIT), int(Fault.SENSOR_BIAS)
 _GUARD_ITERATIONS = 8  # speed guard: rescaling attempts before it gives up and stands still
 _GUARD_SHRINK = 1e-6  # speed guard: aim this fraction below the cap
 _F64 = np.dtype(np.float64)
@@ -103,6 +113,8 @@ class AdmittanceController:
         self._qd_tol = (kinematics.qd_max_rad_s * sc.joint_speed_tol).tolist()
         self._tracking_max_rad = sc.tracking_error_max_rad
         self._clock_gap_s = sc.clock_max_gap_s
+        self._released_at_s = math.nan  # when the enabling switch was released (nan: it is held)
+        self._bias_latched = False  # the hands-off check found a bias: hold until tare()
         self._p_e = np.zeros(3)
         self._f = np.zeros(3)
         self._law_out: LawOutput = self._law.last
@@ -124,7 +136,8 @@ class AdmittanceController:
         return self._law
 
     def reset(self, q_rad: np.ndarray, goal_world: np.ndarray, t_s: float, fresh: bool = False) -> None:
-        """Start a task toward goal_world at time t_s; clears the filter and latched faults.
+        """Start a task toward goal_world at time t_s; clears the filter and the force limit's latch (a SENSOR_BIAS
+        latch stays until `tare`: a new task does not fix the sensor).
 
         The reference never jumps: if the controller is live (it stepped within safety.clock_max_gap_s before
         t_s and the measured q is within the tracking limit of its reference), the task starts from the last
@@ -168,6 +181,12 @@ class AdmittanceController:
         """Remove the sensor bias from a hands-off reading taken at joint angles q_rad."""
         kin = self.kin.compute(_finite_vector("q_rad", q_rad, 6))
         self._force.tare(_finite_vector("w_sensor", w_sensor, 6), kin.R_world_sensor)
+        self._bias_latched = False
+
+    @property
+    def bias_latched(self) -> bool:
+        """The hands-off check found a bias (SENSOR_BIAS): the controller holds until `tare` is called."""
+        return self._bias_latched
 
     def step(self, meas: Measurement) -> StepResult:
         """One control period."""
@@ -176,9 +195,13 @@ class AdmittanceController:
         parsed = _parse(meas)
         if parsed is None:
             return self._hold(self._t_prev_s, Fault.MALFORMED)
-        t_s, w, t_sample_s, q, qd = parsed
+        t_s, w, t_sample_s, q, qd, enabled = parsed
         # Flags as plain ints on the 4 ms path (an IntFlag `|` runs Python code in enum.py); Fault() once, at the end.
         faults = self._clock(t_s) | int(self._force.check(w, t_s - t_sample_s)) | self._check_state(q, qd)
+        if enabled:
+            self._released_at_s = math.nan
+        elif not self._released_at_s <= t_s:  # just released (or a clock that went back): the check restarts
+            self._released_at_s = t_s
 
         kin = None
         if not faults & _STATE_UNUSABLE:
@@ -189,10 +212,17 @@ class AdmittanceController:
             self._f = sample.f_world_N
             if self._safety.force_fault(math.hypot(*sample.f_raw_world_N.tolist())):
                 faults |= _FORCE_LIMIT
+            if (not enabled and t_s - self._released_at_s >= self.config.safety.hands_off_check_delay_s
+                    and sample.f_world_N.any()):  # hands off, yet a force that would move the robot
+                self._bias_latched = True
         elif self._safety.force_latched:
             faults |= _FORCE_LIMIT
+        if self._bias_latched:
+            faults |= _SENSOR_BIAS
         if faults or kin is None:
             return self._hold(t_s, Fault(faults))
+        if not enabled:
+            return self._hold(t_s, Fault.NONE, "disabled")
 
         law = self._law.update(self._f, self._filter.velocity, q, kin)
         if not (0.0 < law.m_xy_kg < math.inf and 0.0 < law.d_xy_Ns_per_m < math.inf
@@ -291,14 +321,14 @@ class AdmittanceController:
             speed_capped, workspace_clipped, joint_limited, joint_refs_status, speed_guarded,
         )  # fmt: skip
 
-    def _hold(self, t_s: float, faults: Fault) -> StepResult:
+    def _hold(self, t_s: float, faults: Fault, qp_status: str = "hold") -> StepResult:
         """Zero-velocity hold at the current reference; the last good force and parameters are reported."""
         self._filter.set_velocity((0.0, 0.0, 0.0))
         self._joint_refs.reset()  # restart from rest
         self._safety.stop()
         if math.isfinite(t_s):
             self._t_last_step_s = t_s
-        law = self._law_out._replace(qp_status="hold", qp_solve_us=0.0, qp_active=())
+        law = self._law_out._replace(qp_status=qp_status, qp_solve_us=0.0, qp_active=())
         diag = self._diagnostics(t_s, np.zeros(3), law, faults, True, False, False, False, "hold", False)
         return StepResult(Command(self._q_ref.copy(), np.zeros(6)), diag)
 
@@ -334,15 +364,20 @@ def _real_time(value: object) -> float | None:
     return float(value)
 
 
-def _parse(meas: object) -> tuple[float, np.ndarray, float, np.ndarray, np.ndarray] | None:
-    """(t_s, w (6,), t_sample_s, q (6,), qd (6,)) as floats, or None if any field is missing or malformed."""
+def _parse(meas: object) -> tuple[float, np.ndarray, float, np.ndarray, np.ndarray, bool] | None:
+    """(t_s, w (6,), t_sample_s, q (6,), qd (6,), enabled) as floats and a bool, or None if any field is missing
+    or malformed (`enabled` must be a bool; a measurement type without the field counts as enabled)."""
     try:
         t_s, w, t_sample_s, q, qd = meas.t_s, meas.w_sensor, meas.t_sample_s, meas.q_rad, meas.qd_rad_s  # type: ignore[attr-defined]
     except AttributeError:
         return None
+    enabled = getattr(meas, "enabled", True)
+    if type(enabled) is not bool:
+        if not isinstance(enabled, np.bool_):
+            return None
+        enabled = bool(enabled)
     t, t_sample = _real_time(t_s), _real_time(t_sample_s)
     w6, q6, qd6 = _real_vector(w, 6), _real_vector(q, 6), _real_vector(qd, 6)
     if t is None or t_sample is None or w6 is None or q6 is None or qd6 is None:
         return None
-    return t, w6, t_sample, q6, qd6
-    return array
+    return t, w6, t_sample, q6, qd6, enabled

@@ -9,8 +9,9 @@ import numpy as np
 
 
 class Fault(enum.IntFlag):
-    """Why the controller holds (zero speed at the current reference). Every flag but FORCE_LIMIT clears by
-    itself on the next good period; FORCE_LIMIT is latched until the force is released or `reset` is called."""
+    """Why the controller holds (zero speed at the current reference). Every flag but FORCE_LIMIT and SENSOR_BIAS
+    clears by itself on the next good period; FORCE_LIMIT is latched until the force is released or `reset` is
+    called, SENSOR_BIAS until the sensor is tared again (`AdmittanceController.tare`)."""
 
     NONE = 0
     SENSOR_NONFINITE = enum.auto()  # NaN or inf in the wrench
@@ -24,6 +25,7 @@ class Fault(enum.IntFlag):
     STATE_RANGE = enum.auto()  # the measured joint angles are beyond the joint limits (or speeds beyond theirs)
     TRACKING = enum.auto()  # the measured joint angles are far from the reference: the robot is not following
     SENSOR_TIME = enum.auto()  # the sensor sample is stamped after the measurement's time (a future sample)
+    SENSOR_BIAS = enum.auto()  # hands off (enabling switch released) the reading is not zero: latched until `tare`
 
 
 def fault_names(faults: Fault) -> str:
@@ -39,6 +41,9 @@ class Measurement(NamedTuple):
     t_sample_s: float  # time stamp of the sensor sample in w_sensor (sample-and-hold) [s]
     q_rad: np.ndarray  # (6,) measured joint angles [rad]
     qd_rad_s: np.ndarray  # (6,) measured joint speeds [rad/s]
+    # the handle's enabling switch (three-position, ISO 10218-1 hand guiding) is held in its middle position;
+    # released, the robot holds and the reading is checked for a bias (controller.py, "Enabling switch")
+    enabled: bool = True
 
 
 class Command(NamedTuple):

@@ -13,9 +13,11 @@ controller reported each period; `assess` turns that into one `FaultRow`:
   for a plant divergence, the loop stopped the trial.
 - displacement and peak speed of the grip over the window plus the detection delay, measured (plant
   state) and commanded (forward kinematics of the commanded q_ref: chord speed |p(q_ref[k]) -
-  p(q_ref[k-1])| / T); bias_step is assessed over its nominal duration (it lasts to the end).
+  p(q_ref[k-1])| / T); for bias_step (it lasts to the end) that is from its start to its detection.
 - recovered: after the window the controller left hold (and any solver fallback) and commanded motion
   again (> 1 mm/s); n/a when the trial ended first, or for bias_step (it never ends).
+- The probe also sees the loop's hands-off check after the trial (enabling switch released, sim/loop.py):
+  that is where a bias step is detected, so its delay runs from the bias to the operator's release.
 - reported: the trial's FaultSummary (or outcome, for a plant divergence) names it.
 
 A row is ok when it was detected, held, reported, and both peak speeds stay within the controller's speed
@@ -149,6 +151,10 @@ class FaultProbe:
             np.array(rec.plant.q_rad, dtype=float), np.array(rec.step.command.q_ref_rad, dtype=float),
             float(np.linalg.norm(d.v_ref_m_s)),
         ))  # fmt: skip
+
+    def after_hands_off(self, rec: PeriodRecord) -> None:
+        """The loop's hands-off check after the trial (where a bias step is found) is probed like the trial."""
+        self.after_period(rec)
 
     def log(self) -> ProbeLog:
         if not self._rows:
@@ -418,7 +424,8 @@ def render_markdown(cfg: FaultCampaignConfig, rows: Sequence[FaultRow], v: Verdi
         "for the joint QP; the loop's 'nonfinite_state' for a plant divergence), delay in 4 ms periods after the "
         "fault's first period; held = from detection to the window's end the controller held (axis QP: v1 fell "
         "back; joint QP: the joints braked; plant: the loop stopped the trial); displacement and peak speed over "
-        "the window plus the detection delay (bias_step: its nominal 0.1 s), measured (plant) / commanded (FK of "
+        "the window plus the detection delay (bias_step: from its start, while the operator guides, to its detection "
+        "in the hands-off check after the trial, enabling switch released), measured (plant) / commanded (FK of "
         "q_ref, chord speed); recovered = left hold and commanded > 1 mm/s again after the window (periods after "
         "its end), n/a when the trial ended first or the fault lasts; reported = the FaultSummary (or the outcome) "
         "names it; then the FaultSummary columns (sim/fault_tally.py). n/a: the controller has no such part "

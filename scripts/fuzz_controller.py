@@ -26,6 +26,8 @@ Counted violations (at most one of each kind per period):
                   reset()/tare() argument accepted without a ControllerError
   8 stuck_hold    still holding (for a reason other than the latched force limit) after more than
                   STUCK_PERIODS consecutive good periods: the faults did not clear (e.g. after a clock glitch)
+  9 disabled_motion  q_ref moved or qd_ref != 0 in a period whose enabling switch was released
+                  (Measurement.enabled False); an `enabled` that is not a bool is a bad input (7)
 A bad input: NaN/inf, wrong shape (not (6,)) or type (not a real ndarray; see SEQUENCES_ARE_MALFORMED) in
 w, q or qd; a wrench beyond the sensor range per axis; t_s or t_sample_s not a finite real number; t_s not
 in (t_prev, t_prev + clock gap], t_prev being the previous well-formed measurement's finite t_s, glitch or
@@ -97,10 +99,11 @@ KINDS = {
     6: "jump",
     7: "unreported",
     8: "stuck_hold",
+    9: "disabled_motion",
 }
 START_KINDS = ("random", "full_reach", "wrist_singular", "joint_limit", "home")
-SEGMENT_KINDS = ("random", "horizontal", "reversal", "floor", "column", "outward", "box", "hands_off")
-_SEGMENT_P = (0.24, 0.2, 0.12, 0.08, 0.1, 0.12, 0.06, 0.08)
+SEGMENT_KINDS = ("random", "horizontal", "reversal", "floor", "column", "outward", "box", "hands_off", "released")
+_SEGMENT_P = (0.22, 0.18, 0.12, 0.08, 0.1, 0.12, 0.06, 0.06, 0.06)
 MUTATIONS = (
     "w_nonfinite",
     "w_huge",
@@ -123,9 +126,11 @@ MUTATIONS = (
     "q_beyond_limits",
     "qd_beyond_limits",
     "tracking",
+    "enabled_bad",
 )
 ACTIONS = ("reset_mid_motion", "reset_bad", "tare_bad", "not_a_measurement")
-_EXCUSED = Fault.FORCE_LIMIT | Fault.BAD_PARAMETERS  # holds that good measurements do not clear
+# holds that good measurements do not clear: the force latch, a bad law, a bias found hands off (until a tare)
+_EXCUSED = Fault.FORCE_LIMIT | Fault.BAD_PARAMETERS | Fault.SENSOR_BIAS
 
 
 def config_threshold(cfg: ControllerConfig, keys: tuple[str, ...], contains: str, default: float) -> tuple[float, str]:
@@ -229,6 +234,7 @@ class Oracle:
         self.t_prev = -math.inf  # the previous well-formed measurement's finite time (after reset: the reset's)
         self.first = True  # the first step after reset: any t_s >= the reset's time
         self.good_run = 0
+        self.disabled = False  # the last classified measurement had its enabling switch released
 
     def on_reset(self, q_passed: np.ndarray, q_after: Any, t_s: float) -> list[tuple[int, str]]:
         """After a reset that returned: check the new reference and restart the bookkeeping from it."""
@@ -251,9 +257,13 @@ class Oracle:
         if not all(hasattr(meas, k) for k in Measurement._fields):
             return ("not_a_measurement",), None
         reasons = []
-        t, w, ts, q, qd = (getattr(meas, k) for k in Measurement._fields)
+        t, w, ts, q, qd, enabled = (getattr(meas, k) for k in Measurement._fields)
         w, q, qd = _vec6(w), _vec6(q), _vec6(qd)
         well_formed = w is not None and q is not None and qd is not None and _is_real(t) and _is_real(ts)
+        self.disabled = isinstance(enabled, bool | np.bool_) and not enabled
+        if not isinstance(enabled, bool | np.bool_):
+            reasons.append("enabled_malformed")
+            well_formed = False
         if w is None:
             reasons.append("w_malformed")
         elif not np.all(np.isfinite(w)):
@@ -355,6 +365,10 @@ class Oracle:
                 problems.append(f"q_ref moved (max {np.abs(q_new - q_prev).max():.3g} rad)")
             if problems:
                 out.append((7, f"bad input [{', '.join(reasons)}] not reported: {'; '.join(problems)}"))
+        elif self.disabled:  # the enabling switch released: hold, no fault needed
+            self.good_run = 0
+            if np.any(qd != 0.0) or not np.array_equal(q_new, q_prev):
+                out.append((9, f"moved with the enabling switch released (max |qd_ref| {np.abs(qd).max():.3g})"))
         elif faults is not None:
             self.good_run += 1
             if self.good_run > STUCK_PERIODS and holding and not faults & _EXCUSED:
@@ -526,7 +540,7 @@ def _bad_vector(n: int, rng: np.random.Generator) -> Any:
 
 def mutate(kind: str, rng: np.random.Generator, meas: Measurement, oracle: Oracle) -> Measurement:
     """The measurement corrupted by one of MUTATIONS (what makes it bad is left to Oracle.classify)."""
-    t, w, ts, q, qd = meas
+    t, w, ts, q, qd, enabled = meas
     big = (1e6, 1e9, 1e20, 1e300)
     nonfinite = (math.nan, math.inf)
     if kind == "w_nonfinite":
@@ -582,6 +596,8 @@ def mutate(kind: str, rng: np.random.Generator, meas: Measurement, oracle: Oracl
     elif kind == "qd_beyond_limits":
         qd, j = np.array(qd, float), int(rng.integers(6))
         qd[j] = rng.choice([-1.0, 1.0]) * oracle.qd_max[j] * oracle.qd_tol * rng.uniform(1.05, 10.0)
+    elif kind == "enabled_bad":
+        enabled = [None, 1, 0, 1.0, "yes", np.array([True, False])][int(rng.integers(6))]
     elif kind == "tracking":
         q = np.array(oracle.q_prev, float)
         size = rng.uniform(max(0.3, 1.5 * oracle.tracking), max(1.0, 3.0 * oracle.tracking))
@@ -595,13 +611,13 @@ def mutate(kind: str, rng: np.random.Generator, meas: Measurement, oracle: Oracl
             break
     else:
         raise ValueError(f"unknown mutation {kind!r}")
-    return Measurement(t, w, ts, q, qd)
+    return Measurement(t, w, ts, q, qd, enabled)
 
 
 def _segment_force(seg: Segment, state: KinematicState, f_prev: np.ndarray, cfg: ControllerConfig) -> np.ndarray:
     p = state.p_world_grip
-    if seg.kind == "hands_off":
-        return np.zeros(3)
+    if seg.kind == "hands_off" or (seg.kind == "released" and seg.magnitude_N < MAX_FORCE_N / 2):
+        return np.zeros(3)  # (half the released segments: still leaning on the handle)
     if seg.kind == "reversal":
         return -f_prev if np.linalg.norm(f_prev) > 1.0 else seg.magnitude_N * seg.direction
     if seg.kind == "horizontal":
@@ -752,7 +768,8 @@ class Runner:
             else:
                 ts = t
             qd_meas = np.clip(qd_true, -oracle.qd_max, oracle.qd_max) if plan.qd_mode == "ref" else np.zeros(6)
-            meas: Any = Measurement(t, w, ts, q_true.copy(), qd_meas)
+            enabled = plan.segments[seg_i].kind != "released"
+            meas: Any = Measurement(t, w, ts, q_true.copy(), qd_meas, enabled)
             meas_like = True
             mutations = [(kind, ev_seed) for kind, ev_seed in events if kind in MUTATIONS]
             if mutations:  # one per period (overlapping bursts: the last one)

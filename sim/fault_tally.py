@@ -68,6 +68,10 @@ class FaultTally:
         if d.speed_guarded:
             self._guarded += 1
 
+    def after_hands_off(self, rec: PeriodRecord) -> None:
+        """The hands-off check after the trial (sim/loop.py) counts like any period."""
+        self.after_period(rec)
+
     def summary(self) -> FaultSummary:
         return FaultSummary(
             self._first,

@@ -346,3 +346,96 @@ def test_a_speed_cap_above_hand_guiding_speed_warns():
 def test_fault_names_lists_every_flag():
     assert fault_names(Fault.NONE) == ""
     assert fault_names(Fault.SENSOR_STALE | Fault.CLOCK) == "sensor_stale|clock"
+
+
+# --- the enabling switch and the hands-off bias check --------------------------------------------------
+
+
+def _bias_reading(rig: Rig, f_world, bias_sensor_N) -> np.ndarray:
+    w = reading(f_world, rig.q)
+    w[:3] += np.asarray(bias_sensor_N, float)
+    return w
+
+
+def test_released_enabling_switch_holds_without_a_fault_even_when_pushed() -> None:
+    rig = Rig()
+    rig.run((20.0, 0.0, 0.0), 50)  # moving at ~0.2 m/s
+    n_delay = int(round(rig.ctl.config.safety.hands_off_check_delay_s / T))
+    for k in range(100):  # switch released, the push goes on
+        res, q_prev = rig.step((20.0, 0.0, 0.0), enabled=False)
+        assert res.diag.holding
+        if k < n_delay:
+            assert res.diag.qp_status == "disabled" and not res.diag.faults, k
+        elif k > n_delay:
+            assert res.diag.faults == Fault.SENSOR_BIAS, k
+        assert np.array_equal(res.command.q_ref_rad, q_prev) and not np.any(res.command.qd_ref_rad_s)
+    # with the switch released a push cannot be told from a sensor bias: a force above the deadband that long
+    # after the release latches SENSOR_BIAS, which only a tare clears
+    assert Fault.SENSOR_BIAS in res.diag.faults and rig.ctl.bias_latched
+    res, _ = rig.step((20.0, 0.0, 0.0))
+    assert Fault.SENSOR_BIAS in res.diag.faults and res.diag.holding
+    rig.ctl.reset(rig.q, GOAL, rig.t)  # a new task does not fix the sensor
+    res, _ = rig.step((0.0, 0.0, 0.0))
+    assert Fault.SENSOR_BIAS in res.diag.faults
+    rig.ctl.tare(reading((0, 0, 0), rig.q), rig.q)
+    res, _ = rig.step((0.0, 0.0, 0.0))
+    assert not res.diag.faults and not rig.ctl.bias_latched
+
+
+def test_hands_off_check_waits_for_the_delay_and_passes_a_clean_release() -> None:
+    rig = Rig()
+    rig.run((20.0, 0.0, 0.0), 50)
+    delay = rig.ctl.config.safety.hands_off_check_delay_s
+    n_delay = int(round(delay / T))
+    # released while the hand stays on for most of the delay, then hands off: no fault (the 15 Hz low-pass takes
+    # ~8 periods to bring 20 N below the 1 N deadband)
+    for k in range(n_delay - 10):
+        res, _ = rig.step((20.0, 0.0, 0.0), enabled=False)
+        assert not res.diag.faults, k
+    for _ in range(100):
+        res, _ = rig.step((0.0, 0.0, 0.0), enabled=False)
+        assert not res.diag.faults
+    res = rig.run((20.0, 0.0, 0.0), 30)  # enabled again: it moves
+    assert not res.diag.holding and np.linalg.norm(res.diag.v_ref_m_s) > 0.05
+
+
+@pytest.mark.parametrize("bias_N", [(3.0, 0.0, 0.0), (0.0, -20.0, 0.0), (0.0, 0.0, 2.0)])
+def test_a_bias_that_appears_while_guiding_is_found_at_the_next_release(bias_N) -> None:
+    rig = Rig()
+    rig.run((15.0, 0.0, 0.0), 100)
+    for _ in range(200):  # the bias appears while the operator guides: it acts as a push, within the cap
+        q_prev = rig.q.copy()
+        res = rig.ctl.step(rig.meas()._replace(w_sensor=_bias_reading(rig, (15.0, 0.0, 0.0), bias_N)))
+        rig.q = res.command.q_ref_rad
+        assert not res.diag.faults and grip_chord_speed(q_prev, rig.q) <= CAP + 1e-9
+    first = None
+    for k in range(200):  # hands off, switch released
+        res = rig.ctl.step(rig.meas(enabled=False)._replace(w_sensor=_bias_reading(rig, (0, 0, 0), bias_N)))
+        if res.diag.faults and first is None:
+            first = k
+    delay_periods = rig.ctl.config.safety.hands_off_check_delay_s / T
+    assert first is not None and delay_periods - 1 <= first <= delay_periods + 2, first
+    assert res.diag.faults == Fault.SENSOR_BIAS
+
+
+def test_a_bias_below_the_deadband_is_not_a_fault() -> None:
+    rig = Rig()
+    dead = rig.ctl.config.force.deadband_N
+    for _ in range(100):
+        res = rig.ctl.step(rig.meas(enabled=False)._replace(w_sensor=_bias_reading(rig, (0, 0, 0), (0.5 * dead, 0, 0))))
+        assert not res.diag.faults
+
+
+@pytest.mark.parametrize("bad", [None, 1, 0, 1.0, "yes", np.array([True, False]), [True]])
+def test_enabled_must_be_a_bool(bad) -> None:
+    rig = Rig()
+    rig.run((20.0, 0.0, 0.0), 20)
+    res, q_prev = rig.step((20.0, 0.0, 0.0), enabled=bad)
+    assert_held(res, q_prev, Fault.MALFORMED)
+    res, _ = rig.step((20.0, 0.0, 0.0), enabled=np.bool_(True))  # numpy's bool is a bool
+    assert not res.diag.faults
+
+
+def test_hands_off_delay_is_checked_at_load_time() -> None:
+    with pytest.raises(ConfigError, match="hands_off_check_delay_s"):
+        ControllerConfig.loads("[safety]\nhands_off_check_delay_s = -0.1\n")

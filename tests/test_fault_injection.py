@@ -5,12 +5,14 @@ round-trip through a campaign TOML; in closed loop the controller (or the loop) 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from fractions import Fraction
 
 import numpy as np
 import pytest
 
+from controller.config import SafetyConfig
 from controller.types import Measurement
 from experiments import cli
 from experiments.config_file import CampaignConfig
@@ -390,6 +392,32 @@ def test_closed_loop_plant_divergence_ends_the_trial_as_nonfinite_state():
     assert res.outcome.periods == K0 + 1 and len(log.holding) == K0 + 1
     row = simulate_fault(FaultJob("plant_divergence", "IAF-L", LOOP))
     assert (row.detected, row.delay_periods, row.held, row.reported) == (True, 0, True, True)
+
+
+def test_closed_loop_bias_step_is_found_by_the_hands_off_check_after_the_trial():
+    spec, res, log = closed_loop("bias_step")
+    n_trial = res.outcome.periods
+    assert res.outcome.end == "fault" and res.outcome.fault == "sensor_bias"
+    assert res.faults.controller_fault == "sensor_bias"
+    assert not log.faults[:n_trial].any()  # while guided, the bias is a push: no fault
+    n_check = round(LoopLimits().hands_off_check_s / T)
+    assert len(log.holding) == n_trial + n_check and log.holding[n_trial:].all()  # released: it holds
+    k_det = int(np.flatnonzero(log.faults)[0])
+    delay = SafetyConfig().hands_off_check_delay_s / T
+    assert delay <= k_det - n_trial <= delay + 2
+    assert res.faults.controller_fault_t_s == pytest.approx(k_det * T)
+    row = simulate_fault(FaultJob("bias_step", "IAF-L", LOOP))
+    assert row.detected and row.held and row.reported and row.within_cap
+
+
+def test_a_clean_trial_passes_the_hands_off_check_and_keeps_its_end():
+    spec = trial_spec(FaultJob("nan", "IAF-L", LOOP))
+    probe = FaultProbe()
+    res = run_trial(dataclasses.replace(spec, sim=dataclasses.replace(spec.sim, faults=())), hooks=(probe,))
+    assert res.outcome.fault == "" and res.faults.controller_fault == "" and res.faults.fault_periods == 0
+    n_check = round(LoopLimits().hands_off_check_s / T)
+    log = probe.log()
+    assert len(log.holding) == res.outcome.periods + n_check and log.holding[-n_check:].all()
 
 
 # --- the command -----------------------------------------------------------------------------------
