@@ -21,6 +21,7 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 import tomli_w
 
+from controller import plugins
 from controller.axis_qp import AxisQpConfig
 from controller.errors import ConfigError
 from controller.joint_refs import JointRefConfig
@@ -29,6 +30,7 @@ from controller.robot_limits import joint_limits
 T = TypeVar("T")
 
 PRESETS = ("IAF-L", "IAF-M", "IAF-H", "VAF")
+BUILT_IN_LAWS = ("constant", "vaf")
 SPEED_HAND_GUIDING_M_S = 0.25  # ISO/TS 15066 hand guiding: the project's default speed cap [m/s]
 SPEED_CAP_MAX_M_S = 1.0  # the largest speed cap the configuration accepts [m/s]
 _IAF_PRESETS = {"IAF-L": (10.0, 100.0), "IAF-M": (25.0, 250.0), "IAF-H": (40.0, 400.0)}  # (m [kg], d [N·s/m])
@@ -83,7 +85,9 @@ class ForceConfig:
 class AdmittanceConfig:
     """Which parameter law drives the filter m dv/dt + d v = f, and the constant values it may use."""
 
-    law: Literal["constant", "vaf"] = "vaf"
+    # "constant" (IAF), "vaf", or a plug-in "package.module:function" / "file.py:function" (controller/plugins.py):
+    # function(config: ControllerConfig) -> a controller.vaf.ParameterLaw
+    law: str = "vaf"
     m_kg: float = 10.0  # mass of the constant law (xy when planar) [kg]
     d_Ns_per_m: float = 100.0  # damping of the constant law (xy when planar) [N·s/m]
     planar: bool = True  # ALGORITHM.md §7: law acts in xy, z gets m_z/d_z
@@ -91,7 +95,11 @@ class AdmittanceConfig:
     d_z_Ns_per_m: float = 250.0  # [N·s/m]
 
     def __post_init__(self) -> None:
-        check_choice("law", self.law, ("constant", "vaf"))
+        if plugins.is_reference(self.law):
+            plugins.check_reference("law", self.law)
+            object.__setattr__(self, "law", plugins.absolute(self.law))  # worker processes start elsewhere
+        else:
+            check_choice("law", self.law, BUILT_IN_LAWS)
         for name in ("m_kg", "d_Ns_per_m", "m_z_kg", "d_z_Ns_per_m"):
             check_positive(name, getattr(self, name))
 

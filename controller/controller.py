@@ -48,6 +48,7 @@ import math
 
 import numpy as np
 
+from controller import plugins
 from controller.admittance import AdmittanceFilter
 from controller.axis_nlp import AxisNlp
 from controller.axis_qp import NLP_SOLVERS, AxisQp
@@ -74,7 +75,8 @@ class AdmittanceController:
     """Admittance control of the grip point with a constant (IAF) or goal-driven variable (VAF) law."""
 
     def __init__(self, config: ControllerConfig, kinematics: Kinematics, law: ParameterLaw | None = None) -> None:
-        """`law` replaces the one `config.admittance.law` names (e.g. parameters set by a learning agent)."""
+        """`law` replaces the one `config.admittance.law` names (e.g. parameters set by a learning agent). A plug-in
+        law (`admittance.law = "module:function"`) is made by calling function(config)."""
         self.config = config
         self.kin = kinematics
         T = config.period_s
@@ -88,6 +90,8 @@ class AdmittanceController:
         self._axis_qp: AxisQp | AxisNlp | None = None
         if law is not None:
             self._law = law
+        elif plugins.is_reference(adm.law):
+            self._law = plugins.load("admittance.law", adm.law)(config)
         elif adm.law == "constant":
             if adm.planar:
                 self._law = ConstantLaw(adm.m_kg, adm.d_Ns_per_m, adm.m_z_kg, adm.d_z_Ns_per_m)

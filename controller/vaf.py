@@ -33,20 +33,30 @@ from controller.errors import ConfigError
 from controller.kinematics import KinematicState
 from controller.min_curvature import Vec3, goal_axis, min_curvature_axis
 
-_NO_AXIS: Vec3 = (0.0, 0.0, 0.0)
 
 
 class LawOutput(NamedTuple):
+    """A law's parameters for one period, and what the VAF reports about its axis (defaults: no axis)."""
+
     m_xy_kg: float
     d_xy_Ns_per_m: float
     m_z_kg: float
     d_z_Ns_per_m: float
-    v1: Vec3  # unit easy axis; zeros for the constant law
-    s_bar: float  # eq. 3.31 look-ahead (1.0 for the goal axis)
-    c: float  # cosine between force and v1
-    qp_status: str  # the QP's status, or "off" / "at_goal"
-    qp_solve_us: float
-    qp_active: tuple[str, ...]
+    v1: Vec3 = (0.0, 0.0, 0.0)  # unit easy axis; zeros for a law without one
+    s_bar: float = 0.0  # eq. 3.31 look-ahead (1.0 for the goal axis)
+    c: float = 0.0  # cosine between force and v1
+    qp_status: str = "off"  # the QP's status, or "off" / "at_goal"
+    qp_solve_us: float = 0.0
+    qp_active: tuple[str, ...] = ()
+
+    @classmethod
+    def constant(
+        cls, m_xy_kg: float, d_xy_Ns_per_m: float, m_z_kg: float | None = None, d_z_Ns_per_m: float | None = None
+    ) -> LawOutput:
+        """Parameters without an axis; the vertical ones default to the horizontal ones (isotropic)."""
+        return cls(
+            m_xy_kg, d_xy_Ns_per_m, m_xy_kg if m_z_kg is None else m_z_kg, d_xy_Ns_per_m if d_z_Ns_per_m is None else d_z_Ns_per_m
+        )
 
 
 class ParameterLaw(Protocol):
@@ -67,10 +77,18 @@ class ParameterLaw(Protocol):
 
 
 class ConstantLaw:
-    """Invariant admittance filter (IAF): the same m, d every period."""
+    """Invariant admittance filter (IAF): the same m, d every period, until `set_parameters` changes the
+    horizontal ones (e.g. a learning agent that owns them: `reset` and `set_goal` keep them)."""
 
     def __init__(self, m_xy_kg: float, d_xy_Ns_per_m: float, m_z_kg: float, d_z_Ns_per_m: float) -> None:
-        self._out = LawOutput(m_xy_kg, d_xy_Ns_per_m, m_z_kg, d_z_Ns_per_m, _NO_AXIS, 0.0, 0.0, "off", 0.0, ())
+        self._out = LawOutput.constant(m_xy_kg, d_xy_Ns_per_m, m_z_kg, d_z_Ns_per_m)
+
+    def set_parameters(self, m_xy_kg: float, d_xy_Ns_per_m: float) -> None:
+        """The horizontal mass [kg] and damping [N·s/m] of every following period (finite and > 0)."""
+        for name, value in (("m_xy_kg", m_xy_kg), ("d_xy_Ns_per_m", d_xy_Ns_per_m)):
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name}={value!r} must be a finite number > 0")
+        self._out = self._out._replace(m_xy_kg=float(m_xy_kg), d_xy_Ns_per_m=float(d_xy_Ns_per_m))
 
     @property
     def last(self) -> LawOutput:

@@ -91,7 +91,7 @@ def trial_spec(job: TrialJob) -> Any:
     cfg, trial = job.config, job.trial
     exp = cfg.experiment
     volunteer = _volunteers(exp.volunteers, population_seed(exp))[trial.volunteer]
-    return TrialSpec(cfg.controller(trial.technique), volunteer, make_task(exp), trial.seed, cfg.sim)
+    return TrialSpec(cfg.controller(trial.technique), volunteer, make_task(exp), trial.seed, cfg.sim, exp.operator)
 
 
 def recording_name(trial: Trial) -> str:

@@ -85,6 +85,14 @@ class CampaignConfig:
                 AdmittanceController(ctrl, kinematics)
             except (ControllerError, ValueError) as exc:
                 raise ExperimentConfigError(dotted(f"controllers.{name}: {exc}")) from None
+        if self.experiment.operator:
+            from sim.errors import SimError
+            from sim.trial import operator_factory
+
+            try:
+                operator_factory(self.experiment.operator)
+            except SimError as exc:
+                raise ExperimentConfigError(f"experiment.{exc}") from None
 
     def controller(self, technique: str) -> ControllerConfig:
         return dict(self.controllers)[technique]

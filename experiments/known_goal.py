@@ -14,6 +14,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from controller.errors import ConfigError
+from controller.plugins import absolute, check_reference
 from experiments.errors import ExperimentConfigError
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
 
@@ -38,8 +40,17 @@ class KnownGoalConfig:
     keepout_center_xy_m: tuple[float, float] = KEEPOUT_CENTER_XY_M  # the robot's column
     keepout_radius_m: float = KEEPOUT_RADIUS_M
     time_limit_s: float = 60.0  # per trial
+    # "" for the synthetic human (human_model.Operator), or a plug-in "module:function" / "file.py:function":
+    # function(volunteer, task, seed) -> an operator with `step(t_s, p_world_grip, v_world_grip)` (sim.closed_loop)
+    operator: str = ""
 
     def __post_init__(self) -> None:
+        if self.operator:
+            try:
+                check_reference("operator", self.operator)
+            except ConfigError as exc:
+                raise ExperimentConfigError(str(exc)) from None
+            object.__setattr__(self, "operator", absolute(self.operator))
         for name, hi in (("volunteers", MAX_VOLUNTEERS), ("reps", MAX_REPS)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:

@@ -30,12 +30,12 @@ import numpy as np
 from controller.config import PRESETS, ControllerConfig
 from controller.controller import AdmittanceController
 from controller.kinematics import Kinematics
-from controller.types import Measurement, StepResult
-from sim.errors import SimConfigError, SimError
-from sim.ft_sensor import FtSensor
-from sim.plant import Plant, PlantState
+from controller.types import StepResult
 from sim.cell import P_GOAL_XY_M, P_START_WORLD_M
-from sim.trial import SimConfig, hands_off_tare, start_configuration
+from sim.closed_loop import ClosedLoop
+from sim.errors import SimConfigError, SimError
+from sim.plant import Plant, PlantState
+from sim.trial import SimConfig, start_configuration
 
 P_START_WORLD = P_START_WORLD_M
 P_GOAL_WORLD = (*P_GOAL_XY_M, P_START_WORLD_M[2])
@@ -76,15 +76,18 @@ class InteractiveSession:
         self._p_goal_home = np.array(p_goal_world, dtype=float)
         self._goal = self._p_goal_home.copy()
         q0 = start_configuration(np.asarray(p_start_world, dtype=float))
-        self.plant.reset(q0, goal_xy=self._goal[:2], start_xy=np.asarray(p_start_world, dtype=float)[:2])
-        self._sensor = FtSensor(self.model, sim.ft_sensor, np.random.default_rng(seed))
-        # Hands off, as run_trial does; every technique reuses this tare.
-        w_tare = hands_off_tare(self.plant, self._sensor, q0, sim.tare_s)
-        self._state = self.plant.state()
-        self._tare = (w_tare, self._state.q_rad)
-        self._t0_s = self.data.time
         self._kin = Kinematics()
         self._controllers: dict[str, AdmittanceController] = {}
+        if technique not in PRESETS:
+            raise SimConfigError(f"technique={technique!r} is not valid; choose one of {', '.join(PRESETS)}")
+        first = self._controller_for(technique)
+        # Hands off, as run_trial does; every technique reuses this tare. No operator: the push comes to `step`.
+        self._loop = ClosedLoop.start(
+            self.plant, sim.ft_sensor, np.random.default_rng(seed), first, q0, self._goal, sim.tare_s,
+            start_xy=np.asarray(p_start_world, dtype=float)[:2], fresh=False,
+        )  # fmt: skip
+        self._tare = (self._loop.w_tare, self._loop.state.q_rad)
+        self._t0_s = self._loop.t0_s
         self._technique = ""
         self.last: StepResult | None = None
         self.set_technique(technique)
@@ -100,19 +103,22 @@ class InteractiveSession:
     @property
     def state(self) -> PlantState:
         """The plant's state at the start of the next period."""
-        return self._state
+        return self._loop.state
 
     def set_technique(self, name: str) -> None:
         """Switch to a preset; the new controller starts from the robot's current pose, with the same tare."""
         if name not in PRESETS:
             raise SimConfigError(f"technique={name!r} is not valid; choose one of {', '.join(PRESETS)}")
+        ctrl = self._controller_for(name)
+        ctrl.reset(self._loop.state.q_rad, self._goal, self._loop.t_next_s)
+        ctrl.tare(*self._tare)
+        self._loop.controller = ctrl
+        self._technique = name
+
+    def _controller_for(self, name: str) -> AdmittanceController:
         if name not in self._controllers:
             self._controllers[name] = AdmittanceController(ControllerConfig.preset(name), self._kin)
-        ctrl = self._controllers[name]
-        ctrl.reset(self._state.q_rad, self._goal, self.data.time)
-        ctrl.tare(*self._tare)
-        self._controller = ctrl
-        self._technique = name
+        return self._controllers[name]
 
     def move_goal(self, dxy_m: Sequence[float]) -> None:
         """Shift the goal horizontally; the new task starts at the grip's current position."""
@@ -127,7 +133,7 @@ class InteractiveSession:
 
     def set_goal(self, goal_world: Sequence[float]) -> None:
         self._goal = np.array(goal_world, dtype=float)
-        self._controller.set_goal(self._goal)
+        self._loop.controller.set_goal(self._goal)
         self.data.mocap_pos[self._goal_mocap, :2] = self._goal[:2]
 
     def step(self, push: np.ndarray) -> StepResult:
@@ -148,28 +154,24 @@ class InteractiveSession:
             raise SimConfigError(f"push has shape {push.shape}; expected (3,) or ({self.model.nbody}, 6)")
         if not np.all(np.isfinite(push)):
             raise SimConfigError("push must be finite")
-        t = self.data.time
-        w, t_sample = self._sensor.read(self.data, t)
-        s = self._state
-        result = self._controller.step(Measurement(t, w, t_sample, s.q_rad, s.qd_rad_s))
-        self.data.xfrc_applied[:] = others
-        self._state = self.plant.advance(result.command.q_ref_rad, result.command.qd_ref_rad_s, f_hand)
+        self.data.xfrc_applied[:] = others  # Plant.advance writes the handle's row; the sensor read precedes physics
+        result = self._loop.period(f_hand).step
         if not self.plant.is_finite():
-            raise SimError(f"the simulation diverged at t={t - self._t0_s:.3f} s")
+            raise SimError(f"the simulation diverged at t={self._loop.t_next_s - self._t0_s:.3f} s")
         self.last = result
         return result
 
     def status(self) -> SessionStatus:
-        law = self._controller.law.last
+        law = self._loop.controller.law.last
         f = self.last.diag.f_world_N if self.last is not None else np.zeros(3)
         return SessionStatus(
             self._technique,
             law.m_xy_kg,
             law.d_xy_Ns_per_m,
             np.array(f),
-            float(np.linalg.norm(self._state.v_world_grip)),
+            float(np.linalg.norm(self._loop.state.v_world_grip)),
             self._goal.copy(),
-            self.data.time - self._t0_s,
+            self._loop.t_next_s - self._t0_s,
         )
 
 

@@ -300,7 +300,7 @@ class RerunRecorder:
             p,
             p_law,
             f,
-            np.array(out.diag.p_world_intended, dtype=float),
+            np.array(getattr(getattr(out, "diag", None), "p_world_intended", (np.nan,) * 3), dtype=float),
             scalars,
             diag.qp_status,
             half,

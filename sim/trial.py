@@ -8,14 +8,21 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from controller.config import ControllerConfig
+from controller.errors import ConfigError
+from controller.plugins import absolute, check_reference, load
+from human_model.params import VolunteerParams
+from human_model.task import Task
+from sim.closed_loop import ClosedLoop, Controller, Operator, OperatorFactory, hands_off_tare  # noqa: F401
 from sim.errors import SimConfigError
-from sim.ft_sensor import FtSensor, FtSensorConfig
+from sim.ft_sensor import FtSensorConfig
 from sim.fault_injection import FaultInjector, FaultSpec, check_fault_specs
 from sim.fault_tally import FaultSummary, FaultTally
-from sim.loop import Hook, LoopLimits, LoopOutcome, PeriodRecord, run_loop
+from sim.loop import Hook, LoopLimits, LoopOutcome, PeriodRecord, run
 from sim.plant import Plant, PlantConfig
 
-R_WORLD_GRIP_DOWN = np.diag([-1.0, 1.0, -1.0])  # handle pointing down, as at the home pose
+R_WORLD_GRIP_DOWN = np.diag([-1.0, 1.0, -1.0])
+_NO_POINT = np.full(3, np.nan)  # handle pointing down, as at the home pose
 
 
 @dataclass(frozen=True)
@@ -36,11 +43,22 @@ class SimConfig:
 class TrialSpec:
     """Everything that determines a trial (with the seed, it is reproducible)."""
 
-    controller: Any  # controller.config.ControllerConfig
-    volunteer: Any  # human_model VolunteerParams
-    task: Any  # human_model Task
+    controller: ControllerConfig  # its admittance.law may name a plug-in law
+    volunteer: VolunteerParams
+    task: Task
     seed: int
     sim: SimConfig = field(default_factory=SimConfig)
+    # "" for the synthetic human (human_model.Operator), or a plug-in "module:function" / "file.py:function":
+    # function(volunteer, task, seed) -> an operator (sim.closed_loop.Operator)
+    operator: str = ""
+
+    def __post_init__(self) -> None:
+        if self.operator:
+            try:
+                check_reference("operator", self.operator)
+            except ConfigError as exc:
+                raise SimConfigError(str(exc)) from None
+            object.__setattr__(self, "operator", absolute(self.operator))
 
 
 class TrialLog(NamedTuple):
@@ -86,7 +104,7 @@ class TrajectoryLog:
                 d.m_xy_kg,
                 d.d_xy_Ns_per_m,
                 d.v1,
-                rec.operator.diag.p_world_intended,
+                getattr(getattr(rec.operator, "diag", None), "p_world_intended", _NO_POINT),  # a plug-in may not say
                 d.holding,
             )
         )
@@ -113,34 +131,23 @@ def _plant(cfg: PlantConfig) -> Plant:
     return Plant(cfg)
 
 
-@functools.lru_cache(maxsize=8)
-def _controller(cfg: Any) -> Any:
-    from controller.controller import AdmittanceController
-
-    return AdmittanceController(cfg, _kinematics())
-
-
 def start_configuration(p_world_grip: np.ndarray) -> np.ndarray:
     """Joint angles with the grip at a point and the handle pointing down."""
     kin = _kinematics()
     return kin.inverse_kinematics(np.asarray(p_world_grip, float), R_WORLD_GRIP_DOWN, kin.home_q_rad)
 
 
-def hands_off_tare(plant: Plant, sensor: FtSensor, q_rad: np.ndarray, tare_s: float) -> np.ndarray:
-    """Hold the robot at q_rad with hands off for tare_s and return the mean sensor reading (6,) to tare with,
-    as an operator pressing "tare" before gripping the handle."""
-    zeros6, zeros3 = np.zeros(6), np.zeros(3)
-    samples = []
-    for _ in range(int(round(tare_s / plant.cfg.period_s))):
-        plant.advance(q_rad, zeros6, zeros3)
-        samples.append(sensor.read(plant.data, plant.data.time)[0])
-    return np.mean(samples, axis=0)
+def run_trial(
+    spec: TrialSpec,
+    hooks: tuple[Hook, ...] = (),
+    controller: Controller | None = None,
+    operator: Operator | OperatorFactory | None = None,
+) -> TrialResult:
+    """Run one trial: place the robot at the task's start, tare hands-off, then close the loop.
 
-
-def run_trial(spec: TrialSpec, hooks: tuple[Hook, ...] = ()) -> TrialResult:
-    """Run one trial: place the robot at the task's start, tare hands-off, then close the loop."""
-    from human_model.operator import Operator
-
+    `controller`: any object with AdmittanceController's reset/tare/step (sim.closed_loop.Controller); by default
+    a new AdmittanceController of spec.controller. `operator`: an operator object (sim.closed_loop.Operator) or a
+    factory (volunteer, task, seed) -> operator; by default spec.operator's plug-in, or the synthetic human."""
     if spec.controller.period_s != spec.sim.plant.period_s:
         raise SimConfigError(
             f"controller period_s={spec.controller.period_s} must equal sim.plant.period_s={spec.sim.plant.period_s}"
@@ -148,24 +155,40 @@ def run_trial(spec: TrialSpec, hooks: tuple[Hook, ...] = ()) -> TrialResult:
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, 0x5E5]))
     plant = _plant(spec.sim.plant)
     task = spec.task
-    q0 = start_configuration(task.p_start_world)
-    plant.reset(q0, goal_xy=np.asarray(task.p_goal_world)[:2], start_xy=np.asarray(task.p_start_world)[:2])
-    sensor = FtSensor(plant.model, spec.sim.ft_sensor, rng)
-    controller = _controller(spec.controller)
+    if controller is None:
+        from controller.controller import AdmittanceController
 
-    w_tare = hands_off_tare(plant, sensor, q0, spec.sim.tare_s)
-    state = plant.state()
-    controller.reset(state.q_rad, np.asarray(task.p_goal_world, float), plant.data.time, fresh=True)
-    controller.tare(w_tare, state.q_rad)
-
-    operator = Operator(spec.volunteer, task, spec.seed)
+        controller = AdmittanceController(spec.controller, _kinematics())
+    if operator is None:
+        operator = operator_factory(spec.operator)
+    if isinstance(operator, type) or not hasattr(operator, "step"):  # a factory: made after the tare
+        make_operator = functools.partial(operator, spec.volunteer, task, spec.seed)
+    else:
+        make_operator = functools.partial(_same, operator)
+    injector = FaultInjector(spec.sim.faults, plant.cfg.period_s) if spec.sim.faults else None
+    loop = ClosedLoop.start(
+        plant, spec.sim.ft_sensor, rng, controller, start_configuration(task.p_start_world), task.p_goal_world,
+        spec.sim.tare_s, make_operator, task.time_limit_s, spec.sim.limits, injector, task.p_start_world[:2],
+    )  # fmt: skip
     log = TrajectoryLog()
     tally = FaultTally(plant.cfg.period_s)
-    injector = FaultInjector(spec.sim.faults, plant.cfg.period_s) if spec.sim.faults else None
-    t0 = plant.data.time
-    outcome = run_loop(
-        plant, sensor, controller, operator, task.time_limit_s, (log, tally, *hooks), spec.sim.limits, injector
-    )
+    outcome = run(loop, (log, tally, *hooks))
     if injector is not None:
-        injector.finish(controller)  # a cached controller must not keep an injected solver failure
-    return TrialResult(outcome, log.result(t0), np.asarray(task.p_goal_world, float), tally.summary())
+        injector.finish(controller)  # the controller may be used again: it must not keep an injected failure
+    return TrialResult(outcome, log.result(loop.t0_s), np.asarray(task.p_goal_world, float), tally.summary())
+
+
+def _same(obj: Any) -> Any:
+    return obj
+
+
+def operator_factory(reference: str) -> OperatorFactory:
+    """The synthetic human for "", else the plug-in `reference` names (SimConfigError if it cannot be loaded)."""
+    if not reference:
+        from human_model.operator import Operator
+
+        return Operator
+    try:
+        return load("operator", reference)
+    except ConfigError as exc:
+        raise SimConfigError(str(exc)) from None

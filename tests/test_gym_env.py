@@ -21,7 +21,9 @@ from experiments import gym_baselines
 from human_model.operator import Operator
 from human_model.task import Task
 from sim.errors import SimConfigError, SimError
-from sim.gym_env import REWARD_TERMS, ExternalLaw, ManualGuidanceEnv, RewardWeights
+from controller.errors import ConfigError
+from controller.vaf import ConstantLaw
+from sim.gym_env import REWARD_TERMS, ManualGuidanceEnv, RewardWeights
 
 T = 0.004
 START = (0.10, -0.50, 0.45)
@@ -82,15 +84,15 @@ def test_action_maps_log_scale_onto_damping_and_bandwidth():
         ManualGuidanceEnv(action_every=0)
 
 
-def test_external_law_returns_what_was_set_and_keeps_it():
-    law = ExternalLaw(10.0, 100.0, 25.0, 250.0)
+def test_constant_law_returns_what_was_set_and_keeps_it():
+    law = ConstantLaw(10.0, 100.0, 25.0, 250.0)
     law.set_parameters(3.0, 70.0)
     law.reset(np.zeros(3), np.ones(3))
     law.set_goal(np.zeros(3), np.ones(3))
     out = law.update(np.array([5.0, 0.0, 0.0]), (0.0, 0.0, 0.0), np.zeros(6), None)
     assert (out.m_xy_kg, out.d_xy_Ns_per_m, out.m_z_kg, out.d_z_Ns_per_m) == (3.0, 70.0, 25.0, 250.0)
     assert law.last == out
-    with pytest.raises(SimConfigError, match="d_xy_Ns_per_m=nan"):
+    with pytest.raises(ConfigError, match="d_xy_Ns_per_m=nan"):
         law.set_parameters(3.0, float("nan"))
 
 
