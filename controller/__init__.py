@@ -13,4 +13,46 @@ never mujoco). One concept per module:
 - joint_refs.py   joint position/speed references from the Cartesian velocity
 - kinematics.py   Pinocchio model of the arm, sensor and handle
 - controller.py   AdmittanceController: one `step` per 4 ms period
+- plugins.py      plug-in laws named in a configuration ("module:function")
+
+The public names are importable from the package itself (`from controller import AdmittanceController`);
+they load on first use, so `import controller.types` stays cheap.
 """
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "AdmittanceController": "controller.controller",
+    "ControllerConfig": "controller.config",
+    "PRESETS": "controller.config",
+    "Kinematics": "controller.kinematics",
+    "KinematicState": "controller.kinematics",
+    "Measurement": "controller.types",
+    "Command": "controller.types",
+    "Diagnostics": "controller.types",
+    "StepResult": "controller.types",
+    "Fault": "controller.types",
+    "fault_names": "controller.types",
+    "LawOutput": "controller.vaf",
+    "ParameterLaw": "controller.vaf",
+    "ConstantLaw": "controller.vaf",
+    "VariableAdmittanceLaw": "controller.vaf",
+    "ControllerError": "controller.errors",
+    "ConfigError": "controller.errors",
+    "SensorError": "controller.errors",
+    "StateError": "controller.errors",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'controller' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -91,7 +91,7 @@ class AdmittanceController:
         if law is not None:
             self._law = law
         elif plugins.is_reference(adm.law):
-            self._law = plugins.load("admittance.law", adm.law)(config)
+            self._law = plugins.build("admittance.law", adm.law, config)
         elif adm.law == "constant":
             if adm.planar:
                 self._law = ConstantLaw(adm.m_kg, adm.d_Ns_per_m, adm.m_z_kg, adm.d_z_Ns_per_m)

@@ -59,6 +59,15 @@ def load(name: str, value: str) -> Callable[..., Any]:
     return _load(absolute(value), name)
 
 
+def build(name: str, value: str, *args: Any) -> Any:
+    """Call the plug-in `value` names with `args`; ConfigError naming `name` if it cannot be loaded or raises."""
+    factory = load(name, value)
+    try:
+        return factory(*args)
+    except Exception as exc:  # noqa: BLE001 - the plug-in's own error, reported with its reference
+        raise ConfigError(f"{name}={value!r}: calling it raised {type(exc).__name__}: {exc}") from None
+
+
 @functools.lru_cache(maxsize=64)
 def _load(value: str, name: str) -> Callable[..., Any]:
     where, _, attr = value.rpartition(":")

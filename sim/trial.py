@@ -142,12 +142,16 @@ def run_trial(
     hooks: tuple[Hook, ...] = (),
     controller: Controller | None = None,
     operator: Operator | OperatorFactory | None = None,
+    law: Any = None,
 ) -> TrialResult:
     """Run one trial: place the robot at the task's start, tare hands-off, then close the loop.
 
     `controller`: any object with AdmittanceController's reset/tare/step (sim.closed_loop.Controller); by default
-    a new AdmittanceController of spec.controller. `operator`: an operator object (sim.closed_loop.Operator) or a
+    a new AdmittanceController of spec.controller, with `law` (a controller.vaf.ParameterLaw) in place of the
+    one the configuration names if given. `operator`: an operator object (sim.closed_loop.Operator) or a
     factory (volunteer, task, seed) -> operator; by default spec.operator's plug-in, or the synthetic human."""
+    if controller is not None and law is not None:
+        raise SimConfigError("give run_trial a controller or a law for the default controller, not both")
     if spec.controller.period_s != spec.sim.plant.period_s:
         raise SimConfigError(
             f"controller period_s={spec.controller.period_s} must equal sim.plant.period_s={spec.sim.plant.period_s}"
@@ -158,7 +162,7 @@ def run_trial(
     if controller is None:
         from controller.controller import AdmittanceController
 
-        controller = AdmittanceController(spec.controller, _kinematics())
+        controller = AdmittanceController(spec.controller, _kinematics(), law=law)
     if operator is None:
         operator = operator_factory(spec.operator)
     if isinstance(operator, type) or not hasattr(operator, "step"):  # a factory: made after the tare
