@@ -22,6 +22,7 @@ from experiments.arguments import add_execution_arguments, default_workers, int_
 from experiments.executors import run_sweep
 from experiments.fault_report import TrialEvents, count_faults, fault_table
 from experiments.stability import (
+    PERIOD_S,
     QUICK,
     THESIS_D_NS_PER_M,
     THESIS_M_KG,
@@ -98,7 +99,7 @@ def _per_delay(rec: Recommendation) -> list[dict]:
     return [
         {
             "delay_periods": p.delay_periods,
-            "delay_ms": p.delay_periods * 4,
+            "delay_ms": round(p.delay_periods * PERIOD_S * 1e3, 6),
             "line_critical": point(p.line_critical),
             "line_critical_below_grid": p.line_below_grid,
             "critical_d_at_m_10kg_Ns_per_m": p.thesis_m_critical_d_Ns_per_m,

@@ -59,6 +59,7 @@ QUICK = {
     "delay_periods": (3, 6),
 }
 NOMINAL_DELAY_PERIODS = 3  # sim.plant.PlantConfig's default (12 ms)
+PERIOD_S = 0.004  # the sweep's control period: sim.plant.PlantConfig's default (a test checks they agree) [s]
 TASK_BAND_HZ = 1.0  # voluntary band of the 0.25 Hz stroke (see the module docstring) [Hz]
 _POPULATION_STREAM = 2
 _TRIAL_STREAM = 4

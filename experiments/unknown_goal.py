@@ -29,6 +29,7 @@ import numpy as np
 
 from experiments import geometry
 from experiments.errors import ExperimentConfigError
+from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import FaultSummary
 
@@ -50,8 +51,8 @@ class UnknownGoalConfig:
     seed: int = 1
     conditions: tuple[str, ...] = CONDITIONS
     p_start_world_m: tuple[float, float, float] = (0.10, -0.50, 0.45)  # the known-goal start [m]
-    keepout_center_xy_m: tuple[float, float] = (0.0, 0.0)  # the robot's column
-    keepout_radius_m: float = 0.25
+    keepout_center_xy_m: tuple[float, float] = KEEPOUT_CENTER_XY_M  # the robot's column
+    keepout_radius_m: float = KEEPOUT_RADIUS_M
     goal_radius_range_m: tuple[float, float] = (0.35, 0.65)  # from the column axis [m]
     goal_angle_deg: tuple[float, float] = (-120.0, 120.0)  # from +x: in front of and beside the robot [deg]
     goal_distance_range_m: tuple[float, float] = (0.20, 0.70)  # from the start [m]
