@@ -17,9 +17,10 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+import models
 from controller.errors import ControllerError
 
-MJCF_PATH = Path(__file__).resolve().parent.parent / "models" / "irb140" / "irb140.xml"
+MJCF_PATH = models.mjcf_path()
 SITES = ("tool0", "ft_sensor", "grip")
 
 

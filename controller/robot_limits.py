@@ -14,9 +14,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+import models
 from controller.errors import ConfigError
 
-MJCF_PATH = Path(__file__).resolve().parent.parent / "models" / "irb140" / "irb140.xml"
+MJCF_PATH = models.mjcf_path()
 
 
 class JointLimits(NamedTuple):

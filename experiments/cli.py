@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.metadata
 import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
@@ -33,6 +34,7 @@ BENCHMARKS = (
     ("axis-fidelity", "experiments.bench_axis_fidelity"),
     ("axis-campaign", "experiments.bench_axis_campaign"),
 )
+DISTRIBUTION = "vaf-testbed"
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
@@ -59,8 +61,17 @@ def _run_bench(args: argparse.Namespace) -> int:
     return int(main(list(args.args)) or 0)
 
 
+def installed_version() -> str:
+    """The installed distribution's version, or "unknown" when the code runs without being installed."""
+    try:
+        return importlib.metadata.version(DISTRIBUTION)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="vaf", description="Testbed for hand-guided robots: goal-driven variable admittance on an ABB IRB140.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {installed_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for name, module_name in COMMANDS:
         module = importlib.import_module(module_name)

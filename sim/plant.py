@@ -15,10 +15,11 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+import models
 from sim.errors import SimConfigError
 
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
-SCENE_PATH = Path(__file__).resolve().parent.parent / "models" / "irb140" / "scene.xml"
+SCENE_PATH = models.scene_path()
 
 
 @dataclass(frozen=True)

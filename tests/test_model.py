@@ -6,9 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
+import models
 from controller.kinematics import MJCF_PATH, Kinematics, KinematicsError
 
-SCENE_PATH = MJCF_PATH.parent / "scene.xml"
+SCENE_PATH = models.scene_path()
 
 # MODEL.md / thesis table 4.1: (a [m], d [m], alpha [rad], theta offset [rad]); theta_i = q_i + offset.
 DH = [
