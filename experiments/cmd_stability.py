@@ -19,6 +19,7 @@ from matplotlib.lines import Line2D
 
 from controller.config import to_dict
 from experiments.arguments import add_execution_arguments, default_workers, int_in, writable_dir
+from experiments.config_file import load_sweep_config
 from experiments.executors import run_sweep
 from experiments.fault_report import TrialEvents, count_faults, fault_table
 from experiments.stability import (
@@ -45,6 +46,8 @@ CSV_FILE, JSON_FILE, MAP_FILE, SUMMARY_FILE = "stability.csv", "stability.json",
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, metavar="DIR",
                         help=f"results folder (default {DEFAULT_OUT}, with --quick {DEFAULT_QUICK_OUT}); resumed if it holds the same sweep")
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help="sweep TOML (e.g. a results folder's config.toml); --quick and the flags below override it")
     parser.add_argument("--quick", action="store_true",
                         help="a coarse sweep: 6 m x 6 d x 2 arm stiffnesses x delays 3, 6 = 144 trials (a few minutes on 2 cores)")
     parser.add_argument("--delay-periods", type=int_in(0, 50), nargs="+", metavar="N",
@@ -59,6 +62,8 @@ def config_from_args(args: argparse.Namespace) -> StabilityConfig:
         changes["delay_periods"] = tuple(sorted(set(args.delay_periods)))
     if args.seed is not None:
         changes["seed"] = args.seed
+    if args.config is not None:
+        return load_sweep_config(StabilityConfig, args.config, changes)
     return dataclasses.replace(StabilityConfig(), **changes)
 
 

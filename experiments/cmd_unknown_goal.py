@@ -1,4 +1,5 @@
-"""`vaf unknown-goal`: experiment 2, reaching goals the operator cannot see, VAF only, with its control condition.
+"""`vaf unknown-goal`: experiment 2, reaching goals the operator cannot see, with its control condition (the VAF,
+as the thesis, unless --technique says otherwise).
 
 Writes DIR/unknown_goal.csv (one row per trial), DIR/volunteers.csv (the volunteers' parameters),
 DIR/unknown_goal_error.png (final error per goal index, as thesis fig. 4.14) and DIR/summary.md.
@@ -19,9 +20,10 @@ import tomli_w
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from controller.config import to_dict
+from controller.config import PRESETS, to_dict
 from experiments.arguments import add_execution_arguments, default_workers, int_in, writable_dir
-from experiments.executors import run_sweep
+from experiments.config_file import load_sweep_config
+from experiments.executors import CONFIG_FILE, run_sweep
 from experiments.fault_report import TrialEvents, count_faults, fault_table
 from experiments.results_io import format_value
 from experiments.unknown_goal import (
@@ -44,20 +46,31 @@ CSV_FILE, VOLUNTEERS_FILE, FIGURE_FILE, SUMMARY_FILE = (
     "unknown_goal.csv", "volunteers.csv", "unknown_goal_error.png", "summary.md")
 THESIS_MEAN_BOUND_M = {1: 0.10, 3: 0.04}  # thesis fig. 4.14: mean error below these at the first and third goal
 COLOURS = {"haptic": "tab:blue", "no_haptic": "tab:gray"}
-LABELS = {"haptic": "VAF, haptic steering", "no_haptic": "VAF, steering off (control)"}
+LABELS = {"haptic": "haptic steering", "no_haptic": "steering off (control)"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help=f"results folder (default {DEFAULT_OUT}); resumed if it holds the same experiment")
-    parser.add_argument("--volunteers", type=int_in(1, MAX_VOLUNTEERS), default=10, metavar="N", help="synthetic volunteers (default 10)")
-    parser.add_argument("--goals", type=int_in(1, MAX_GOALS), default=3, metavar="G", help="unknown goals per volunteer (default 3)")
-    parser.add_argument("--seed", type=int_in(0, 2**63 - 1), default=1, metavar="S", help="seed of volunteers, goals and trials (default 1)")
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help="experiment TOML (e.g. a results folder's config.toml); the flags below override it")
+    parser.add_argument("--volunteers", type=int_in(1, MAX_VOLUNTEERS), metavar="N", help="synthetic volunteers (default 10)")
+    parser.add_argument("--goals", type=int_in(1, MAX_GOALS), metavar="G", help="unknown goals per volunteer (default 3)")
+    parser.add_argument("--seed", type=int_in(0, 2**63 - 1), metavar="S", help="seed of volunteers, goals and trials (default 1)")
+    parser.add_argument("--technique", choices=PRESETS, help="controller preset (default VAF, as the thesis)")
     add_execution_arguments(parser)
 
 
+def config_from_args(args: argparse.Namespace) -> UnknownGoalConfig:
+    """The --config file (or the defaults) with the flags that were given."""
+    flags = {k: getattr(args, k) for k in ("volunteers", "goals", "seed", "technique") if getattr(args, k) is not None}
+    if args.config is not None:
+        return load_sweep_config(UnknownGoalConfig, args.config, flags)
+    return UnknownGoalConfig(**flags)
+
+
 def run(args: argparse.Namespace) -> int:
-    cfg = UnknownGoalConfig(volunteers=args.volunteers, goals=args.goals, seed=args.seed)
+    cfg = config_from_args(args)
     workers = args.workers or default_workers()
     trials = trial_list(cfg)
     writable_dir(args.out)
@@ -120,7 +133,7 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
     lines = [
         "# Unknown goal (thesis sec. 4.4, fig. 4.14)",
         "",
-        f"{cfg.volunteers} synthetic volunteers, {cfg.goals} random goals each, one shot of {cfg.time_limit_s:g} s, VAF only, "
+        f"{cfg.volunteers} synthetic volunteers, {cfg.goals} random goals each, one shot of {cfg.time_limit_s:g} s, {cfg.technique}, "
         f"start {cfg.p_start_world_m[:2]} m. Goals: uniform over the area {cfg.goal_radius_range_m[0]:g}-"
         f"{cfg.goal_radius_range_m[1]:g} m from the column axis, angles {cfg.goal_angle_deg[0]:g}° to "
         f"{cfg.goal_angle_deg[1]:g}° from +x, {cfg.goal_distance_range_m[0]:g}-{cfg.goal_distance_range_m[1]:g} m from "
@@ -169,7 +182,7 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
         "reproduced by this model.",
         "",
         f"Files: {CSV_FILE} (trials), {VOLUNTEERS_FILE} (volunteer parameters), {FIGURE_FILE}, "
-        f"{Path(CSV_FILE).with_suffix('.config.toml')} (configuration).",
+        f"{CONFIG_FILE} (configuration; `vaf unknown-goal --config {CONFIG_FILE}` reruns it).",
         "",
     ]
     return "\n".join(lines)

@@ -17,7 +17,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import tomli_w
 
@@ -30,6 +30,7 @@ from experiments.metrics import MetricsConfig
 from sim.trial import SimConfig
 
 SECTIONS = ("experiment", "metrics", "controllers", "sim")
+T = TypeVar("T")
 _HEADER = "# Configuration of a `vaf campaign` run; rerun it with `vaf campaign --config config.toml`.\n\n"
 
 
@@ -150,6 +151,24 @@ class CampaignConfig:
         except (OSError, UnicodeDecodeError) as exc:
             raise ExperimentConfigError(f"config file {str(path)!r} cannot be read: {exc}") from None
         return cls.loads(text, str(path))
+
+
+def load_sweep_config(cls: type[T], path: str | Path, overrides: Mapping[str, Any] | None = None) -> T:
+    """A sweep's configuration dataclass from a TOML file (a results folder's config.toml or one's own: missing
+    keys take their defaults, unknown keys are errors), with `overrides` (e.g. command-line flags) applied."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ExperimentConfigError(f"config file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ExperimentConfigError(f"config file {str(path)!r} cannot be read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ExperimentConfigError(f"{path}: invalid TOML: {exc}") from None
+    try:
+        return replace(from_dict(cls, data), **(overrides or {}))
+    except (ConfigError, ExperimentConfigError) as exc:
+        raise ExperimentConfigError(f"{path}: {dotted(str(exc))}") from None
 
 
 @functools.lru_cache(maxsize=1)

@@ -36,6 +36,7 @@ from experiments.errors import ExperimentConfigError, ResultsFormatError, Resume
 from experiments.results_io import AppendOnlyCsv, format_value, parse_float, read_csv_rows, read_text, same_nan
 
 BACKENDS = ("local", "ray")
+CONFIG_FILE = "config.toml"  # a results folder's configuration, for every sweep and the campaign
 REPO_ROOT = Path(__file__).resolve().parent.parent
 # Shipped to a remote cluster's workers with the code (Ray also honours .gitignore).
 _RAY_EXCLUDES = [".venv", ".git", "results", "__pycache__", "*.egg-info", ".pytest_cache", ".hypothesis", "*.rrd"]
@@ -178,13 +179,13 @@ def run_sweep(
     """Run the jobs whose key is not yet a row of csv_path; each row is appended as it finishes.
 
     Jobs and rows are NamedTuples with a `key` property; a row's fields are int, float, bool or str.
-    `config_text` (what determines the results) is kept next to the table as <table>.config.toml; a
-    folder holding a different configuration is not resumed.
+    `config_text` (what determines the results) is kept next to the table as config.toml (the name every
+    results folder uses; `--config` reloads it); a folder holding a different configuration is not resumed.
     """
     run = executor(backend, address)
     csv_path = Path(csv_path)
     csv_path.parent.mkdir(parents=True, exist_ok=True)
-    config_path = csv_path.with_suffix(".config.toml")
+    config_path = csv_path.parent / CONFIG_FILE
     if config_path.exists():
         check_same_config(config_path, config_text, csv_path.name)
     if csv_path.exists() and not config_path.exists():
@@ -249,7 +250,7 @@ _PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: parse_float, bool:
 
 
 def check_same_config(config_path: Path, config_text: str, table: str) -> None:
-    """ResumeError unless the sweep's existing <table>.config.toml is complete and equals `config_text`."""
+    """ResumeError unless the sweep's existing config.toml is complete and equals `config_text`."""
     try:
         existing = read_text(config_path)
     except ResultsFormatError as exc:

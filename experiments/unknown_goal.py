@@ -57,6 +57,7 @@ class UnknownGoalConfig:
     goal_angle_deg: tuple[float, float] = (-120.0, 120.0)  # from +x: in front of and beside the robot [deg]
     goal_distance_range_m: tuple[float, float] = (0.20, 0.70)  # from the start [m]
     time_limit_s: float = 40.0  # one shot per goal
+    technique: str = "VAF"  # the controller preset (the thesis ran the VAF only; an IAF is a control without guidance)
 
     def __post_init__(self) -> None:
         for name, hi in (("volunteers", MAX_VOLUNTEERS), ("goals", MAX_GOALS)):
@@ -84,10 +85,14 @@ class UnknownGoalConfig:
             raise ExperimentConfigError(f"goal_distance_range_m={self.goal_distance_range_m!r} must start above 0 m")
         if not (math.isfinite(self.time_limit_s) and 1.0 <= self.time_limit_s <= 600.0):
             raise ExperimentConfigError(f"time_limit_s={self.time_limit_s!r} must be in [1, 600] s")
-        from controller.config import ControllerConfig
+        from controller.config import PRESETS, ControllerConfig
 
+        if self.technique not in PRESETS:
+            raise ExperimentConfigError(f"technique={self.technique!r} is not valid; choose one of {', '.join(PRESETS)}")
         start = self.p_start_world_m
-        geometry.check_safety_limits("p_start_world_m", list(start), start, ControllerConfig.preset("VAF").safety, "the VAF preset")
+        geometry.check_safety_limits(
+            "p_start_world_m", list(start), start, ControllerConfig.preset(self.technique).safety, f"the {self.technique} preset"
+        )
         geometry.check_grip_point("p_start_world_m", list(start), start)
 
 
@@ -223,13 +228,13 @@ def make_task(cfg: UnknownGoalConfig, goal_xy_m: tuple[float, float]) -> Any:
 
 
 def simulate_trial(job: UnknownGoalJob) -> UnknownGoalRow:
-    """One unknown-goal trial with the VAF."""
+    """One unknown-goal trial with the configured technique (the VAF by default)."""
     from controller.config import ControllerConfig
     from sim.trial import TrialSpec, run_trial
 
     cfg, trial = job.config, job.trial
     spec = TrialSpec(
-        ControllerConfig.preset("VAF"),
+        ControllerConfig.preset(cfg.technique),
         volunteer_for(cfg, trial.volunteer, trial.condition),
         make_task(cfg, trial.goal_xy_m),
         trial.seed,

@@ -154,15 +154,15 @@ def _unknown_goal_dir(tmp_path: Path) -> Path:
     out = tmp_path / "ug"
     out.mkdir()
     text = tomli_w.dumps(to_dict(UnknownGoalConfig(volunteers=1, goals=1, seed=1)))  # what the command writes
-    (out / "unknown_goal.config.toml").write_text(text, encoding="utf-8")
+    (out / "config.toml").write_text(text, encoding="utf-8")
     return out
 
 
 def _stability_dir(tmp_path: Path) -> Path:
     out = tmp_path / "st"
     out.mkdir()
-    args = argparse.Namespace(quick=True, delay_periods=None, seed=None)
-    (out / "stability.config.toml").write_text(tomli_w.dumps(to_dict(cmd_stability.config_from_args(args))), encoding="utf-8")
+    args = argparse.Namespace(quick=True, delay_periods=None, seed=None, config=None)
+    (out / "config.toml").write_text(tomli_w.dumps(to_dict(cmd_stability.config_from_args(args))), encoding="utf-8")
     return out
 
 
@@ -180,7 +180,7 @@ def test_garbage_sweep_tables_are_a_results_format_error(run_cli, tmp_path, caps
 @pytest.mark.parametrize("command", ["unknown-goal", "stability"])
 def test_a_garbage_sweep_config_is_not_resumed(run_cli, tmp_path, capsys, command):
     out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
-    config = next(out.glob("*.config.toml"))
+    config = out / "config.toml"
     config.write_bytes(GARBAGE)
     code, _, err = run_cli([*SWEEPS[command], "--out", str(out)])
     assert_one_line_error(code, err, command, f"cannot resume into {out}", str(config))
@@ -276,7 +276,7 @@ def test_a_config_missing_only_its_last_line_is_not_resumed(run_cli, tmp_path, c
 @pytest.mark.parametrize("command", ["unknown-goal", "stability"])
 def test_a_truncated_sweep_config_is_not_resumed(run_cli, tmp_path, capsys, command):
     out = _unknown_goal_dir(tmp_path) if command == "unknown-goal" else _stability_dir(tmp_path)
-    config = next(out.glob("*.config.toml"))
+    config = out / "config.toml"
     lost = _truncate(config, 0.6)
     code, _, err = run_cli([*SWEEPS[command], "--out", str(out)])
     assert_one_line_error(code, err, command, f"its {config.name} is incomplete, missing")
@@ -328,3 +328,44 @@ def test_a_partial_user_config_still_takes_defaults(tmp_path):
     prepare_dir(cfg, tmp_path / "out")  # and resumes
     assert CampaignConfig.load(tmp_path / "out" / CONFIG_FILE) == cfg
 
+
+
+# --- 8. every sweep reruns from its own saved config.toml ---------------------------------------------
+
+
+def test_unknown_goal_reruns_from_its_own_config(run_cli, tmp_path, capsys):
+    own = tmp_path / "mine.toml"
+    own.write_text('volunteers = 1\ngoals = 1\ntime_limit_s = 1.0\ntechnique = "IAF-L"\n', encoding="utf-8")
+    out = tmp_path / "ug"
+    code, printed, err = run_cli(["unknown-goal", "--config", str(own), "--out", str(out), "--quiet"])
+    assert code == 0, err
+    saved = (out / "config.toml").read_text(encoding="utf-8")
+    assert 'technique = "IAF-L"' in saved and "time_limit_s = 1.0" in saved
+    code, printed, err = run_cli(["unknown-goal", "--config", str(out / "config.toml"), "--out", str(out), "--quiet"])
+    assert code == 0, err
+    assert "0 trial(s) run, 2 already done" in printed
+    code, printed, err = run_cli(["unknown-goal", "--config", str(out / "config.toml"), "--seed", "2", "--out", str(out), "--quiet"])
+    assert_one_line_error(code, err, "unknown-goal", "different configuration", "seed")  # a flag overrides the file
+
+
+def test_stability_reruns_from_its_own_config(run_cli, tmp_path, capsys):
+    own = tmp_path / "mine.toml"
+    own.write_text("m_kg = [10.0, 20.0]\nd_Ns_per_m = [100.0, 200.0]\narm_stiffness_N_per_m = [1000.0]\ndelay_periods = [3]\n"
+                   "duration_s = 6.0\nsettle_s = 3.0\n",
+                   encoding="utf-8")  # fmt: skip
+    out = tmp_path / "st"
+    code, printed, err = run_cli(["stability", "--config", str(own), "--out", str(out), "--quiet"])
+    assert code == 0, err
+    code, printed, err = run_cli(["stability", "--config", str(out / "config.toml"), "--out", str(out), "--quiet"])
+    assert code == 0, err
+    assert "0 trial(s) run, 4 already done" in printed
+
+
+@pytest.mark.parametrize("command", ["unknown-goal", "stability"])
+def test_a_bad_sweep_config_file_names_the_key(run_cli, tmp_path, capsys, command):
+    own = tmp_path / "bad.toml"
+    own.write_text("no_such_key = 1\n", encoding="utf-8")
+    code, _, err = run_cli([command, "--config", str(own), "--out", str(tmp_path / "o"), "--quiet"])
+    assert_one_line_error(code, err, command, str(own), "no_such_key")
+    code, _, err = run_cli([command, "--config", str(tmp_path / "absent.toml"), "--out", str(tmp_path / "o"), "--quiet"])
+    assert_one_line_error(code, err, command, "does not exist")
