@@ -80,7 +80,7 @@ class AdmittanceController:
         self.config = config
         self.kin = kinematics
         T = config.period_s
-        limits = (kinematics.q_min_rad, kinematics.q_max_rad, kinematics.qd_max_rad_s)
+        limits = kinematics.limits
         self._force = ForcePreprocessor(config.force, T, kinematics.handle_mass_kg, config.admittance.planar)
         self._filter = AdmittanceFilter(T)
         self._safety = Safety(config.safety, T)

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 import models
 from controller.errors import ControllerError
+from controller.robot_limits import JointLimits
 
 MJCF_PATH = models.mjcf_path()
 SITES = ("tool0", "ft_sensor", "grip")
@@ -99,6 +100,7 @@ class Kinematics:
         self.qd_max_rad_s = np.array([float(v) for v in numeric["qd_max_rad_s"].split()])
         if self.qd_max_rad_s.shape != (6,) or np.any(self.qd_max_rad_s <= 0):
             raise KinematicsError(f"qd_max_rad_s must hold 6 positive speeds, got {numeric['qd_max_rad_s']!r}")
+        self.limits = JointLimits(self.q_min_rad, self.q_max_rad, self.qd_max_rad_s)  # the three above, as one record
         home = next((k for k in root.iter("key") if k.get("name") == "home"), None)
         if home is None:
             raise KinematicsError(f"{mjcf_path} has no 'home' keyframe")

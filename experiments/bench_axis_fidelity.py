@@ -92,7 +92,7 @@ def run(states_per_zone: int, seed: int, solvers: Sequence[str]) -> list[ZoneSta
     from controller.kinematics import Kinematics
 
     kin = Kinematics()
-    limits = (kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s)
+    limits = kin.limits
     rng = np.random.default_rng(seed)
     out = []
     for zone in ZONES:

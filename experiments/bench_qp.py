@@ -89,7 +89,7 @@ def record(kin: Kinematics, n: int) -> list[Sample]:
     """Drive the grip around the column with the joint reference generator; record every period."""
     R_down = np.diag([1.0, -1.0, -1.0])  # a tool-down orientation; the generator then holds it
     q = kin.inverse_kinematics(np.array([RADIUS_M, 0.0, HEIGHT_M]), R_down, kin.home_q_rad)
-    gen = JointReferenceGenerator(JointRefConfig(), kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S)
+    gen = JointReferenceGenerator(JointRefConfig(), *kin.limits, T_S)
     samples = []
     for k in range(n):
         t = k * T_S
@@ -154,7 +154,7 @@ def timing(ns: Sequence[int]) -> Timing:
 
 def bench_solver(solver: str, kin: Kinematics, samples: list[Sample], states: list[State]) -> dict:
     """Replay the samples through both calls with this solver, then AxisQp.solve on the random states."""
-    limits = (kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S)
+    limits = (*kin.limits, T_S)
     qp = AxisQp(AxisQpConfig(solver=solver), *limits)
     gen = JointReferenceGenerator(JointRefConfig(solver=solver), *limits)
     statuses: dict[str, int] = {}
@@ -350,7 +350,7 @@ def angle_stats(nlp_results: Sequence[AxisQpResult], qp_results: Sequence[AxisQp
 def bench_nlp(solver: str, kin: Kinematics, casadi_kin: CasadiKinematics, samples: list[Sample],
               states: list[State], qp_random: Sequence[AxisQpResult] | None, n_iter_sample: int) -> dict:
     """AxisNlp.solve over the trajectory (warm) and the random states (cold), with the angle to DAQP's v1."""
-    nlp = AxisNlp(AxisQpConfig(solver=solver), kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S, casadi_kin)
+    nlp = AxisNlp(AxisQpConfig(solver=solver), *kin.limits, T_S, casadi_kin)
     out = {"trajectory": run_nlp(nlp, samples, False, n_iter_sample)}
     if states:
         out["random"] = run_nlp(nlp, states, True, n_iter_sample)
@@ -435,7 +435,7 @@ def main(argv: list[str] | None = None) -> None:
         qp_random = None
         if states:  # the reference for the angles: DAQP's v1, solved here if daqp was not benchmarked
             qp_random = results["daqp"]["_random_results"] if "daqp" in results else replay_states(
-                AxisQp(AxisQpConfig(solver="daqp"), kin.q_min_rad, kin.q_max_rad, kin.qd_max_rad_s, T_S), states)[1]
+                AxisQp(AxisQpConfig(solver="daqp"), *kin.limits, T_S), states)[1]
         casadi_kin = CasadiKinematics()
         print(f"NLP: AxisNlp.solve, judged against the {NLP_BUDGET_US:g} µs control period "
               f"(trajectory: first {nlp_calls} periods, warm; random: cold; median / p99 / max, µs; share of solves "
