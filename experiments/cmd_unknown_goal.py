@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
                        tomli_w.dumps(to_dict(cfg)), workers, args.backend, args.address, progress=not args.quiet)
     write_volunteers(cfg, args.out / VOLUNTEERS_FILE)
     stats = goal_stats(result.rows)
-    plot_errors(result.rows, args.out / FIGURE_FILE)
+    plot_errors(result.rows, args.out / FIGURE_FILE, cfg.technique)
     (args.out / SUMMARY_FILE).write_text(render_summary(cfg, result.rows, stats), encoding="utf-8")
     first = [s for s in stats if s.goal_index == 1]
     print(f"{result.n_run} trial(s) run, {result.n_resumed} already done; mean error at goal 1: "
@@ -101,7 +101,7 @@ def write_volunteers(cfg: UnknownGoalConfig, path: Path) -> None:
         w.writerows([i, *(format_value(getattr(p, n)) for n in names)] for i, p in enumerate(people))
 
 
-def plot_errors(rows: Sequence[UnknownGoalRow], path: Path) -> Path:
+def plot_errors(rows: Sequence[UnknownGoalRow], path: Path, technique: str = "VAF") -> Path:
     """Box plot of the final error per goal index, one box per condition (as thesis fig. 4.14)."""
     goals = sorted({r.goal_index for r in rows})
     conditions = [c for c in COLOURS if any(r.condition == c for r in rows)]
@@ -121,7 +121,7 @@ def plot_errors(rows: Sequence[UnknownGoalRow], path: Path) -> Path:
     ax.set_xticks(goals, [f"goal {g}" for g in goals])
     ax.set_ylabel("final horizontal error [cm]")
     ax.grid(axis="y", alpha=0.3)
-    handles = [Patch(facecolor=COLOURS[c], alpha=0.45, label=LABELS[c]) for c in conditions]
+    handles = [Patch(facecolor=COLOURS[c], alpha=0.45, label=f"{technique}, {LABELS[c]}") for c in conditions]
     handles.append(Patch(facecolor="none", edgecolor="tab:red", ls="--", label="thesis: mean below (goals 1, 3)"))
     ax.legend(handles=handles, fontsize=8)
     ax.set_title("unknown goal: final error per goal (as thesis fig. 4.14; triangles = means)")
@@ -149,11 +149,11 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in stats:
-        lines.append(f"| {LABELS[s.condition]} | {s.goal_index} | {s.n} | {100 * s.mean_m:.1f} | {100 * s.sd_m:.1f} | "
+        lines.append(f"| {cfg.technique}, {LABELS[s.condition]} | {s.goal_index} | {s.n} | {100 * s.mean_m:.1f} | {100 * s.sd_m:.1f} | "
                      f"{100 * s.median_m:.1f} | {100 * s.min_m:.1f}-{100 * s.max_m:.1f} | {s.timeouts} | {s.faults} |")
     lines += ["", "A trial that ended as a fault counts with the error where the grip stopped.", "",
               "## Controller events", "",
-              *fault_table([count_faults(LABELS[c], [TrialEvents(r.faults, r.end, r.fault) for r in rows if r.condition == c])
+              *fault_table([count_faults(f"{cfg.technique}, {LABELS[c]}", [TrialEvents(r.faults, r.end, r.fault) for r in rows if r.condition == c])
                             for c in cfg.conditions], "condition")]
     by = {(s.condition, s.goal_index): s for s in stats}
     lines += ["", "## Beside the thesis", "",
@@ -174,7 +174,7 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
     for c in cfg.conditions:
         sel = [r for r in rows if r.condition == c]
         away = sum(r.error_m > math.dist(cfg.p_start_world_m[:2], (r.goal_x, r.goal_y)) for r in sel)
-        lines.append(f"- {LABELS[c]}: {away} of {len(sel)} trials ended farther from the goal than they started.")
+        lines.append(f"- {cfg.technique}, {LABELS[c]}: {away} of {len(sel)} trials ended farther from the goal than they started.")
     lines += [
         "- Practice: the synthetic operator does not learn from one goal to the next (its parameters are fixed "
         "per volunteer and each trial starts afresh), so any difference between goal indices here comes from the "

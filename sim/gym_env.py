@@ -4,8 +4,9 @@ One episode is one known-goal trial (experiments/known_goal.py by default): the 
 start, a synthetic volunteer drawn from the env's `np_random` (human_model.population.sample_volunteer)
 pushes it around the robot's column to the goal and lets go. Every `action_every` control periods (4 ms
 each) the agent sets the horizontal virtual damping and bandwidth of the admittance filter; in between,
-the real loop pieces run one period at a time, in sim.loop.run_loop's order: operator -> FT sensor ->
-AdmittanceController (with an `ExternalLaw` holding the agent's m, d) -> Plant.
+the closed loop runs one period at a time: operator -> FT sensor ->
+AdmittanceController (with a `ConstantLaw` holding the agent's m, d) -> Plant, as sim.closed_loop.ClosedLoop
+runs them.
 
 Action, Box([-1, 1]^2), float: a list, tuple or array of 2 real, finite numbers (ints accepted), clipped
 to [-1, 1] (Gymnasium's convention: the env may clip; `ACTION_SPACE_TEXT`). Anything else (another shape,
@@ -36,7 +37,7 @@ step's periods k (T = 4 ms, f_k the operator's hand force, p_k the grip position
                         above the voluntary band (EXPERIMENTS.md §4)
     reward_final_error  -final_error_per_m · horizontal grip-to-goal distance, on the episode's last step
     reward_fault        -fault, on a fault
-Episode end (checked after every period, as sim.loop.run_loop does):
+Episode end (checked after every period by ClosedLoop.status, as for a trial):
     terminated, info["end"] == "fault": non-finite state, a joint beyond its range, a sensor force
         above the range (sim.loop.LoopLimits) or the controller's latched force stop; info["fault"] names it; after a non-finite state the
         observation and the final error are those of the last finite one;
@@ -45,43 +46,68 @@ Episode end (checked after every period, as sim.loop.run_loop does):
         hard stop `timeout_margin_s` later).
 info: at reset, t_s, position_error_m and the episode's volunteer (VolunteerParams.to_dict()); at each
 step, the reward terms, end ("" while running), fault, t_s (since the start), position_error_m, m_xy_kg
-and d_xy_Ns_per_m (used last period). Rendering: none (sim/recorder.py records trials for rerun).
+and d_xy_Ns_per_m (used last period).
+
+Time limit: `steps_to_timeout` is the step on which the env's own timeout has ended an episode at the latest
+(the loop's hard stop, time limit + `timeout_margin_s`, in steps of `action_every` periods: 3250 for the
+defaults). sim/__init__.py registers the env with that many `max_episode_steps`, so gymnasium's TimeLimit
+never truncates before the env's own timeout (at most on the same step). Env kwargs that lengthen the
+episode in steps (a smaller action_every, a longer time limit or margin) need a matching limit: pass
+`max_episode_steps=steps_to_timeout(...)` (or -1) to `gymnasium.make` (with Stable-Baselines3's
+make_vec_env, in env_kwargs: gymnasium.make takes it from there).
+
+Rendering: render_mode None (the default) or "rgb_array"; `metadata["render_fps"]` is one frame per step,
+1 / (action_every · period_s) rounded to an integer (50 for the defaults). `render()` returns the scene as a
+(480, 640, 3) uint8 frame from MuJoCo's offscreen renderer (mujoco.Renderer, made on the first call, freed
+by `close()`), seen by a free camera in front of the robot (scene.xml defines no camera: `RENDER_CAMERA`)
+that shows the robot, the handle, the start (green) and goal (red) markers and the column's keep-out zone;
+rendering reads the simulation and never changes it. Making the env needs no OpenGL; `render()` needs a
+backend chosen by the MUJOCO_GL environment variable, which mujoco reads when it is imported: glfw (the
+default, needs a display), egl (headless; Mesa's software renderer does) or osmesa. Without a working
+one `render()` raises sim.errors.SimError saying what to set and install; that is decided once per process
+(mujoco cannot retry a failed GL context). sim/recorder.py records whole trials for rerun instead.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import os
 import reprlib
-from collections.abc import Callable
+import sys
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from scipy import signal
 
 from controller.config import ControllerConfig
 from controller.controller import AdmittanceController
-from controller.kinematics import Kinematics, KinematicState
-from controller.min_curvature import Vec3
-from controller.types import Diagnostics, Fault, Measurement
-from controller.vaf import LawOutput
-from human_model.operator import Operator, OperatorOutput
-from human_model.params import VolunteerParams
+from controller.kinematics import Kinematics
+from controller.types import Diagnostics
+from controller.vaf import ConstantLaw
+from human_model.operator import Operator
 from human_model.population import sample_volunteer
 from human_model.task import Task
-from sim.errors import SimActionError, SimConfigError, SimError
-from sim.ft_sensor import FtSensor
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
-from sim.loop import plant_fault
-from sim.plant import Plant, PlantState
-from sim.trial import SimConfig, hands_off_tare, start_configuration
+from sim.closed_loop import ClosedLoop, End, LoopFault, OperatorFactory
+from sim.errors import SimActionError, SimConfigError, SimError
+from sim.plant import Plant, PlantConfig, PlantState
+from sim.trial import SimConfig, start_configuration
 
 #        f_world_N (3)          p_world_grip (3)     v_world_grip (3)     goal - grip xy (2)  m_xy   d_xy
 OBS_LOW = np.array([-300.0] * 3 + [-2.0] * 3 + [-2.0] * 3 + [-4.0] * 2 + [0.0, 0.0], dtype=np.float32)
 OBS_HIGH = np.array([300.0] * 3 + [2.0] * 3 + [2.0] * 3 + [4.0] * 2 + [1000.0, 5000.0], dtype=np.float32)
 ACTION_SPACE_TEXT = "Box([-1, 1]^2), float: 2 real, finite numbers (beyond ±1 clipped)"
 REWARD_TERMS = ("reward_time", "reward_effort", "reward_oscillation", "reward_final_error", "reward_fault")
+RENDER_HEIGHT_PX, RENDER_WIDTH_PX = 480, 640  # within scene.xml's offscreen buffer (MuJoCo's default, 640 x 480)
+# The free camera of `render()`: in front of the robot (+x), a little to the start's side, looking down on the
+# column, so that the start (y = -0.5 m), the goal (y = +0.5 m) and the handle's way around the column are in view.
+RENDER_CAMERA = {"lookat": (0.15, 0.0, 0.1), "distance": 2.5, "azimuth": 165.0, "elevation": -28.0}
+_NO_RENDERER: str | None = None  # why this process cannot render (`ManualGuidanceEnv._make_renderer`)
 
 # The known-goal trial of the campaign (experiments/known_goal.py uses the same cell layout).
 DEFAULT_TASK = Task(
@@ -113,51 +139,33 @@ class RewardWeights:
             raise SimConfigError(f"reward.oscillation_band_hz={self.oscillation_band_hz!r} must be a finite number > 0")
 
 
-class ExternalLaw:
-    """Parameter law (controller.vaf.ParameterLaw) whose horizontal m, d are set from outside.
-
-    The vertical axis keeps constant m_z, d_z. `reset` and `set_goal` keep the parameters: whoever
-    sets them (the agent) owns them.
-    """
-
-    def __init__(self, m_xy_kg: float, d_xy_Ns_per_m: float, m_z_kg: float, d_z_Ns_per_m: float) -> None:
-        self._m_z_kg = m_z_kg
-        self._d_z_Ns_per_m = d_z_Ns_per_m
-        self.set_parameters(m_xy_kg, d_xy_Ns_per_m)
-
-    @property
-    def last(self) -> LawOutput:
-        return self._out
-
-    def set_parameters(self, m_xy_kg: float, d_xy_Ns_per_m: float) -> None:
-        """The horizontal mass [kg] and damping [N·s/m] of every following period."""
-        for name, value in (("m_xy_kg", m_xy_kg), ("d_xy_Ns_per_m", d_xy_Ns_per_m)):
-            if not (math.isfinite(value) and value > 0):
-                raise SimConfigError(f"{name}={value!r} must be a finite number > 0")
-        m, d = float(m_xy_kg), float(d_xy_Ns_per_m)
-        self._out = LawOutput(m, d, self._m_z_kg, self._d_z_Ns_per_m, (0.0, 0.0, 0.0), 0.0, 0.0, "off", 0.0, ())
-
-    def reset(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
-        """Keeps the parameters."""
-
-    def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
-        """Keeps the parameters."""
-
-    def update(self, f_world_N: np.ndarray, v_ref_m_s: Vec3, q_rad: np.ndarray, kin: KinematicState) -> LawOutput:
-        return self._out
+DEFAULT_ACTION_EVERY = 5  # control periods per step
 
 
-OperatorFactory = Callable[[VolunteerParams, Task, int], Any]  # -> an object with Operator's `step`
+def steps_to_timeout(
+    action_every: int = DEFAULT_ACTION_EVERY, task: Task = DEFAULT_TASK, sim: SimConfig = SimConfig()
+) -> int:
+    """The step on which the env's own timeout has ended an episode at the latest: sim.closed_loop.ClosedLoop's
+    hard stop, ceil((time limit + timeout margin) / period) periods, in steps of `action_every` periods (the last
+    step may be shorter). A TimeLimit of at least this many steps never truncates before the env does."""
+    n_periods = math.ceil((task.time_limit_s + sim.limits.timeout_margin_s) / sim.plant.period_s - 1e-9)
+    return -(-n_periods // action_every)
+
+
+def render_fps(step_s: float) -> int:
+    """Frame rate of one frame per step of `step_s` seconds: 1 / step_s rounded to an integer (at least 1)."""
+    return max(1, round(1.0 / step_s))
 
 
 class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
     """One known-goal hand-guiding trial per episode; the agent sets the admittance (module docstring)."""
 
-    metadata = {"render_modes": []}
+    # the defaults' frame rate; each env sets its own in `self.metadata` (its action_every and period)
+    metadata = {"render_modes": ["rgb_array"], "render_fps": render_fps(DEFAULT_ACTION_EVERY * PlantConfig().period_s)}
 
     def __init__(
         self,
-        action_every: int = 5,
+        action_every: int = DEFAULT_ACTION_EVERY,
         d_range_Ns_per_m: tuple[float, float] = (50.0, 600.0),
         bandwidth_range_rad_s: tuple[float, float] = (2.0, 20.0),
         task: Task = DEFAULT_TASK,
@@ -180,8 +188,10 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
             raise SimConfigError(
                 f"controller.period_s={controller.period_s!r} must equal sim.plant.period_s={sim.plant.period_s!r}"
             )
-        if render_mode is not None:
-            raise SimConfigError(f"render_mode={render_mode!r} is not supported; this environment does not render")
+        render_modes = type(self).metadata["render_modes"]
+        if render_mode is not None and render_mode not in render_modes:
+            valid = ", ".join(repr(mode) for mode in (None, *render_modes))
+            raise SimConfigError(f"render_mode={render_mode!r} is not supported; valid: {valid}")
         self.action_every = action_every
         self.d_range_Ns_per_m = (float(d_range_Ns_per_m[0]), float(d_range_Ns_per_m[1]))
         self.bandwidth_range_rad_s = (float(bandwidth_range_rad_s[0]), float(bandwidth_range_rad_s[1]))
@@ -190,13 +200,17 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         self.sim = sim
         self.reward_weights = reward
         self.render_mode = render_mode
+        self.dt = action_every * sim.plant.period_s  # one step [s]
+        self.metadata = {**type(self).metadata, "render_fps": render_fps(self.dt)}
+        self.steps_to_timeout = steps_to_timeout(action_every, task, sim)
+        self._renderer: mujoco.Renderer | None = None  # made by the first render()
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
 
         adm = controller.admittance
-        self._law: ExternalLaw | None = None
+        self._law: ConstantLaw | None = None
         if agent_sets_parameters:
-            self._law = ExternalLaw(adm.m_kg, adm.d_Ns_per_m, adm.m_z_kg, adm.d_z_Ns_per_m)
+            self._law = ConstantLaw(adm.m_kg, adm.d_Ns_per_m, adm.m_z_kg, adm.d_z_Ns_per_m)
             self._controller = AdmittanceController(controller, Kinematics(), law=self._law)
         else:
             self._controller = AdmittanceController(controller, Kinematics())
@@ -211,7 +225,6 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"{0.5 / T:g} Hz of the control period"
             )
         self._hp_sos = signal.butter(2, reward.oscillation_band_hz, btype="highpass", fs=1.0 / T, output="sos")[0]
-        self._n_max = int(np.ceil((task.time_limit_s + sim.limits.timeout_margin_s) / T - 1e-9))
         self._ended = True
 
     # --- action mapping ----------------------------------------------------------------------
@@ -245,20 +258,16 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         rng = self.np_random
         volunteer = sample_volunteer(rng, "gym")
         operator_seed = int(rng.integers(2**63))
-        plant = self._plant
-        task = self.task
-        plant.reset(self._q_start, goal_xy=self._goal_world[:2], start_xy=np.asarray(task.p_start_world)[:2])
-        self._sensor = FtSensor(plant.model, self.sim.ft_sensor, rng)
-        w_tare = hands_off_tare(plant, self._sensor, self._q_start, self.sim.tare_s)
-        self._state: PlantState = plant.state()
         if self._law is not None:  # before the first action: the config's constant m, d
             adm = self._controller.config.admittance
             self._law.set_parameters(adm.m_kg, adm.d_Ns_per_m)
-        self._controller.reset(self._state.q_rad, self._goal_world, plant.data.time, fresh=True)
-        self._controller.tare(w_tare, self._state.q_rad)
-        self._operator = self._make_operator(volunteer, task, operator_seed)
-        self._t0 = plant.data.time
-        self._k = 0
+        task = self.task
+        self._loop = ClosedLoop.start(
+            self._plant, self.sim.ft_sensor, rng, self._controller, self._q_start, self._goal_world, self.sim.tare_s,
+            functools.partial(self._make_operator, volunteer, task, operator_seed), task.time_limit_s,
+            self.sim.limits, start_xy=task.p_start_world[:2],
+        )  # fmt: skip
+        self._state: PlantState = self._loop.state
         self._f_world = np.zeros(3)
         self._hp_state = np.zeros((2, 3))  # the biquad's two delay states, per axis
         self._params = (self._controller.law.last.m_xy_kg, self._controller.law.last.d_xy_Ns_per_m)
@@ -273,27 +282,22 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._law is not None:
             self._law.set_parameters(*self.parameters_of(action))
         w_rew = self.reward_weights
-        plant, T = self._plant, self._plant.cfg.period_s
+        loop, T = self._loop, self._plant.cfg.period_s
         periods, effort_J, osc_N2s = 0, 0.0, 0.0
-        end, fault = "", ""
+        end, fault = End.RUNNING, LoopFault.NONE
         for _ in range(self.action_every):
-            state = self._state
-            t = self._t0 + self._k * T
-            out: OperatorOutput = self._operator.step(t - self._t0, state.p_world_grip, state.v_world_grip)
-            w, t_sample = self._sensor.read(plant.data, t)
-            res = self._controller.step(Measurement(t, w, t_sample, state.q_rad, state.qd_rad_s))
-            nxt = plant.advance(res.command.q_ref_rad, res.command.qd_ref_rad_s, out.force_world_N)
-            self._k += 1
+            rec = loop.period()
             periods += 1
-            end, fault = self._end_of_period(out, w, res.diag.faults)
-            if fault == "nonfinite_state":
+            end, fault = loop.status(rec)
+            if fault == LoopFault.NONFINITE_STATE:
                 break  # unusable state: the observation and the final error keep the last finite one
-            diag: Diagnostics = res.diag
+            diag: Diagnostics = rec.step.diag
+            state, nxt = rec.plant, loop.state
             self._state = nxt
             self._params = (diag.m_xy_kg, diag.d_xy_Ns_per_m)
             self._f_world = diag.f_world_N
             f_high = self._high_pass(diag.f_world_N)
-            effort_J += abs(float(out.force_world_N @ (nxt.p_world_grip - state.p_world_grip)))
+            effort_J += abs(float(rec.operator.force_world_N @ (nxt.p_world_grip - state.p_world_grip)))
             osc_N2s += float(f_high @ f_high) * T
             if end:
                 break
@@ -308,32 +312,78 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ended = bool(end)
         info = {
             **terms,
-            "end": end,
-            "fault": fault,
-            "t_s": self._k * T,
+            "end": str(end),
+            "fault": str(fault),
+            "t_s": loop.k * T,
             "position_error_m": error_m,
             "m_xy_kg": float(self._params[0]),
             "d_xy_Ns_per_m": float(self._params[1]),
         }
         reward = math.fsum(terms.values())
-        return self._observation(), reward, end in ("released", "fault"), end == "timeout", info
+        return self._observation(), reward, end in (End.RELEASED, End.FAULT), end == End.TIMEOUT, info
+
+    def render(self) -> np.ndarray | None:
+        """The scene now as a (480, 640, 3) uint8 RGB frame (render_mode "rgb_array"); None for render_mode None.
+        Raises SimError before the first reset() and where no OpenGL backend works (module docstring)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() does nothing with render_mode=None; make the env with render_mode='rgb_array'")
+            return None
+        if not hasattr(self, "_loop"):
+            raise SimError("call reset() before render(): there is no trial to show yet")
+        if self._renderer is None:
+            self._renderer = self._make_renderer()
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        camera.lookat[:] = RENDER_CAMERA["lookat"]
+        camera.distance = RENDER_CAMERA["distance"]
+        camera.azimuth = RENDER_CAMERA["azimuth"]
+        camera.elevation = RENDER_CAMERA["elevation"]
+        # reads the kinematics the plant refreshed after its last step; the simulation is not touched
+        self._renderer.update_scene(self._plant.data, camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Frees the renderer, if render() made one; the env can still reset and step (and render again)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
 
     # --- helpers -----------------------------------------------------------------------------
 
-    def _end_of_period(self, out: OperatorOutput, w_sensor: np.ndarray, faults: Fault) -> tuple[str, str]:
-        """(end, fault) after a period: sim.loop.run_loop's checks, in its order."""
-        fault = plant_fault(self._plant, w_sensor, self.sim.limits)
-        if not fault and faults & Fault.FORCE_LIMIT:
-            fault = "force_limit"  # the latched force stop ends the episode, as it ends a trial
-        if fault:
-            return "fault", fault
-        if out.released:
-            # as sim.loop.run_loop: letting go at the task's time limit is giving up
-            t_rel_s = (self._k - 1) * self._plant.cfg.period_s
-            return ("timeout" if t_rel_s >= self.task.time_limit_s - 1e-9 else "released"), ""
-        if self._k >= self._n_max:
-            return "timeout", ""
-        return "", ""
+    def _make_renderer(self) -> mujoco.Renderer:
+        """MuJoCo's offscreen renderer, or SimError saying how to get an OpenGL backend."""
+        global _NO_RENDERER
+        if _NO_RENDERER is None:
+            gl = os.environ.get("MUJOCO_GL")
+            backend = (gl or "").lower().strip()
+            glfw = backend not in ("egl", "osmesa", "disable", "disabled", "off", "false", "0")  # mujoco's choice
+            notes = ""
+            display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+            if glfw and sys.platform.startswith("linux") and not display:
+                why = "glfw needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is set"  # not tried: see below
+            else:
+                with warnings.catch_warnings(record=True) as caught:  # glfw reports its failures as warnings
+                    warnings.simplefilter("always")
+                    try:
+                        return mujoco.Renderer(self._plant.model, RENDER_HEIGHT_PX, RENDER_WIDTH_PX)
+                    except Exception as e:  # noqa: BLE001 - backends fail as ImportError, FatalError, AttributeError...
+                        why = " ".join(f"{type(e).__name__}: {e}".split())
+                notes = "; ".join(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
+            # Kept for the whole process: mujoco reads MUJOCO_GL once, on import, and after one failed GL context a
+            # second attempt in the same process aborts it (libc++ "recursive initialization").
+            _NO_RENDERER = (
+                f"render() found no working OpenGL backend for MuJoCo's offscreen renderer with "
+                f"{'MUJOCO_GL=' + repr(gl) if gl is not None else 'MUJOCO_GL unset (glfw)'}: {why}"
+                f"{' (' + notes + ')' if notes else ''}. Set the MUJOCO_GL environment variable before Python starts "
+                "(mujoco reads it on import): MUJOCO_GL=egl for headless rendering on a GPU or on Mesa's software "
+                "renderer (Debian/Ubuntu packages libegl1 and libgl1-mesa-dri), MUJOCO_GL=osmesa for software "
+                "rendering (package libosmesa6; without it importing mujoco fails), or MUJOCO_GL=glfw (the default) "
+                "with a display (DISPLAY set, e.g. by xvfb-run; package libgl1). The Python packages PyOpenGL and glfw "
+                "come with mujoco. render_mode=None needs no OpenGL."
+            )
+        raise SimError(_NO_RENDERER)
+
 
     def _high_pass(self, x: np.ndarray) -> np.ndarray:
         """One sample of the oscillation high-pass (biquad, transposed direct form II)."""

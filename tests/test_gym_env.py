@@ -62,7 +62,7 @@ def test_check_env_passes_without_warnings():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         env = gymnasium.make(sim.MANUAL_GUIDANCE_ENV_ID)
-        check_env(env.unwrapped)
+        check_env(env.unwrapped, skip_render_check=not _renders_here())  # else render() raises: test_gym_render.py
         env.close()
     assert [str(w.message) for w in caught] == []
 
@@ -213,3 +213,16 @@ def test_baselines_script_prints_a_table_and_a_json_line(capsys):
         gym_baselines.main(["--episodes", "0"])
     assert exc.value.code == 2
     assert "--episodes: 0 is out of range; valid: 1 to 1000" in capsys.readouterr().err
+
+
+def _renders_here() -> bool:
+    """Whether this process can render a frame (mujoco's OpenGL backend, MUJOCO_GL): found by trying."""
+    env = ManualGuidanceEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    try:
+        env.render()
+        return True
+    except SimError:
+        return False
+    finally:
+        env.close()
