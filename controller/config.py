@@ -96,8 +96,7 @@ class AdmittanceConfig:
 
     def __post_init__(self) -> None:
         if plugins.is_reference(self.law):
-            plugins.check_reference("law", self.law)
-            object.__setattr__(self, "law", plugins.absolute(self.law))  # worker processes start elsewhere
+            object.__setattr__(self, "law", plugins.checked("law", self.law))  # absolute: workers start elsewhere
         else:
             check_choice("law", self.law, BUILT_IN_LAWS)
         for name in ("m_kg", "d_Ns_per_m", "m_z_kg", "d_z_Ns_per_m"):

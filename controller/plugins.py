@@ -45,6 +45,18 @@ def check_reference(name: str, value: object) -> None:
         raise ConfigError(f"{name}={value!r} must be a plug-in reference {FORMAT}")
 
 
+def checked(name: str, value: object, error: type[Exception] = ConfigError) -> str:
+    """`value` checked (`check_reference`, raising `error` with the same message) and made `absolute`: what a
+    configuration keeps."""
+    try:
+        check_reference(name, value)
+    except ConfigError as exc:
+        if error is ConfigError:
+            raise
+        raise error(str(exc)) from None
+    return absolute(value)  # type: ignore[arg-type]
+
+
 def absolute(value: str) -> str:
     """A file reference with its path made absolute (module references unchanged)."""
     where, _, attr = value.rpartition(":")

@@ -1,10 +1,58 @@
 """MuJoCo plant, FT sensor, the 4 ms loop, trials, and the Gymnasium environment `vaf/ManualGuidance-v0`.
 
 Importing the package only registers the environment (by string entry point: nothing heavy is imported
-until `gymnasium.make`).
+until `gymnasium.make`). The public names below are importable from the package (`from sim import run_trial`);
+they load on first use.
 """
 
+import importlib
+from typing import Any
+
 import gymnasium
+
+_EXPORTS = {
+    "ClosedLoop": "sim.closed_loop",
+    "Controller": "sim.closed_loop",
+    "Operator": "sim.closed_loop",
+    "OperatorFactory": "sim.closed_loop",
+    "PeriodRecord": "sim.closed_loop",
+    "LoopLimits": "sim.closed_loop",
+    "End": "sim.closed_loop",
+    "LoopFault": "sim.closed_loop",
+    "LoopOutcome": "sim.loop",
+    "Hook": "sim.loop",
+    "run_loop": "sim.loop",
+    "TrialSpec": "sim.trial",
+    "TrialResult": "sim.trial",
+    "TrialLog": "sim.trial",
+    "SimConfig": "sim.trial",
+    "run_trial": "sim.trial",
+    "start_configuration": "sim.trial",
+    "Plant": "sim.plant",
+    "PlantConfig": "sim.plant",
+    "PlantState": "sim.plant",
+    "FtSensor": "sim.ft_sensor",
+    "FtSensorConfig": "sim.ft_sensor",
+    "FaultSpec": "sim.fault_injection",
+    "FaultSummary": "sim.fault_tally",
+    "ManualGuidanceEnv": "sim.gym_env",
+    "SimError": "sim.errors",
+    "SimConfigError": "sim.errors",
+}
+__all__ = sorted([*_EXPORTS, "MANUAL_GUIDANCE_ENV_ID", "MANUAL_GUIDANCE_MAX_EPISODE_STEPS"])
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'sim' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
 
 MANUAL_GUIDANCE_ENV_ID = "vaf/ManualGuidance-v0"
 

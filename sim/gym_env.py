@@ -1,6 +1,6 @@
 """Gymnasium environment: choose the admittance a person guiding the IRB140 feels, while they guide it.
 
-One episode is one known-goal trial (experiments/known_goal.py by default): the grip starts at the task's
+One episode is one known-goal trial (experiments/known_goal/trials.py by default): the grip starts at the task's
 start, a synthetic volunteer drawn from the env's `np_random` (human_model.population.sample_volunteer)
 pushes it around the robot's column to the goal and lets go. Every `action_every` control periods (4 ms
 each) the agent sets the horizontal virtual damping and bandwidth of the admittance filter; in between,
@@ -31,7 +31,7 @@ Observation, Box float32 (13,), each entry clipped to its bounds (`OBS_LOW`, `OB
 Reward per step: the sum of the `info["reward_*"]` terms (weights: `RewardWeights`), summed over the
 step's periods k (T = 4 ms, f_k the operator's hand force, p_k the grip position):
     reward_time         -time_per_s · T per period
-    reward_effort       -effort_per_J · |f_k · (p_k+1 - p_k)|, the absolute work of experiments/metrics.py
+    reward_effort       -effort_per_J · |f_k · (p_k+1 - p_k)|, the absolute work of experiments/known_goal/metrics.py
     reward_oscillation  -oscillation_per_N2s · |HP(f)|² T, with f the controller's force and HP a causal
                         2nd-order Butterworth high-pass at `oscillation_band_hz`: the force's content
                         above the voluntary band (EXPERIMENTS.md §4)
@@ -109,7 +109,7 @@ RENDER_HEIGHT_PX, RENDER_WIDTH_PX = 480, 640  # within scene.xml's offscreen buf
 RENDER_CAMERA = {"lookat": (0.15, 0.0, 0.1), "distance": 2.5, "azimuth": 165.0, "elevation": -28.0}
 _NO_RENDERER: str | None = None  # why this process cannot render (`ManualGuidanceEnv._make_renderer`)
 
-# The known-goal trial of the campaign (experiments/known_goal.py uses the same cell layout).
+# The known-goal trial of the campaign (experiments/known_goal/trials.py uses the same cell layout).
 DEFAULT_TASK = Task(
     p_start_world=P_START_WORLD_M,
     p_goal_world=(*P_GOAL_XY_M, P_START_WORLD_M[2]),

@@ -10,10 +10,10 @@ import numpy as np
 
 from controller.config import ControllerConfig
 from controller.errors import ConfigError
-from controller.plugins import absolute, check_reference, load
+from controller.plugins import checked, load
 from human_model.params import VolunteerParams
 from human_model.task import Task
-from sim.closed_loop import ClosedLoop, Controller, Operator, OperatorFactory, hands_off_tare  # noqa: F401
+from sim.closed_loop import ClosedLoop, Controller, Operator, OperatorFactory
 from sim.errors import SimConfigError
 from sim.ft_sensor import FtSensorConfig
 from sim.fault_injection import FaultInjector, FaultSpec, check_fault_specs
@@ -54,11 +54,7 @@ class TrialSpec:
 
     def __post_init__(self) -> None:
         if self.operator:
-            try:
-                check_reference("operator", self.operator)
-            except ConfigError as exc:
-                raise SimConfigError(str(exc)) from None
-            object.__setattr__(self, "operator", absolute(self.operator))
+            object.__setattr__(self, "operator", checked("operator", self.operator, SimConfigError))
 
 
 class TrialLog(NamedTuple):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from experiments.bench_axis_campaign import AxisTrial, main, paired
+from experiments.bench.axis_campaign import AxisTrial, main, paired
 
 
 def test_paired_statistics_of_known_differences():

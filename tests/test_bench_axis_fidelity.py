@@ -8,7 +8,7 @@ import numpy as np
 
 from controller.axis_qp import AxisQpConfig
 from controller.kinematics import Kinematics
-from experiments.bench_axis_fidelity import BAND_M, ZONES, _exact_violation_m, _sampler, main, run
+from experiments.bench.axis_fidelity import BAND_M, ZONES, _exact_violation_m, _sampler, main, run
 
 
 def test_sampled_states_lie_in_their_zone_band():

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from experiments import bench_qp
+from experiments.bench import qp as bench_qp
 
 
 def test_a_short_run_prints_qp_and_nlp_rows_and_the_json_keys(capsys):

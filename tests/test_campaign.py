@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.campaign import TrialJob, TrialOutput, run_campaign
-from experiments.config_file import CampaignConfig
+from experiments.known_goal.campaign import TrialJob, TrialOutput, run_campaign
+from experiments.known_goal.config import CampaignConfig
 from experiments.errors import ExperimentConfigError, ResumeError
-from experiments.known_goal import TECHNIQUES, KnownGoalConfig, make_task, population_seed, trial_list, trial_seed
-from experiments.metrics import PROFILE_POINTS, compute_metrics
-from experiments.results_io import SERIES_FILE, TRIALS_FILE, TrialRow, TrialSeries, read_trials
-from experiments.summary import summarise, thesis_claims, write_report
+from experiments.known_goal.trials import TECHNIQUES, KnownGoalConfig, make_task, population_seed, trial_list, trial_seed
+from experiments.known_goal.metrics import PROFILE_POINTS, compute_metrics
+from experiments.known_goal.tables import SERIES_FILE, TRIALS_FILE, TrialRow, TrialSeries, read_trials
+from experiments.known_goal.summary import summarise, thesis_claims, write_report
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -182,7 +182,7 @@ import sys
 from pathlib import Path
 sys.path.insert(0, {tests!r})
 from test_campaign import fake_config, slow_fake_trial
-from experiments.campaign import run_campaign
+from experiments.known_goal.campaign import run_campaign
 run_campaign(fake_config(volunteers=6, reps=3), Path({out!r}), workers=2, trial_fn=slow_fake_trial, progress=False)
 """
 
@@ -320,7 +320,7 @@ def test_real_campaign_killed_and_resumed_equals_an_uninterrupted_run(tmp_path):
 
 @pytest.mark.slow
 def test_an_operator_who_gives_up_at_the_time_limit_is_a_timeout():
-    from experiments.campaign import simulate_trial
+    from experiments.known_goal.campaign import simulate_trial
 
     cfg = CampaignConfig().with_experiment(volunteers=1, reps=1, time_limit_s=5.0)  # IAF-H needs ~25 s
     trial = next(t for t in trial_list(cfg.experiment) if t.technique == "IAF-H")

@@ -9,9 +9,9 @@ import pytest
 
 from controller.axis_qp import AxisQpConfig
 from controller.config import SafetyConfig
-from experiments.known_goal import KnownGoalConfig
-from experiments.stability import PERIOD_S
-from experiments.unknown_goal import UnknownGoalConfig
+from experiments.known_goal.trials import KnownGoalConfig
+from experiments.stability.sweep import PERIOD_S
+from experiments.unknown_goal.experiment import UnknownGoalConfig
 from human_model.task import Task
 from sim import cell
 from sim.gym_env import DEFAULT_TASK

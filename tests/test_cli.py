@@ -11,8 +11,9 @@ from pathlib import Path
 import pytest
 
 from experiments import cli
-from experiments.campaign import config_from_args, prepare_dir
-from experiments.config_file import CampaignConfig
+from experiments.cli.campaign import config_from_args
+from experiments.known_goal.campaign import prepare_dir
+from experiments.known_goal.config import CampaignConfig
 
 REPO = Path(__file__).resolve().parents[1]
 

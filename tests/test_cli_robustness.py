@@ -11,11 +11,14 @@ import tomli_w
 
 from controller.config import to_dict
 from controller.errors import ConfigError
-from experiments import campaign, cli, cmd_stability
-from experiments.campaign import CONFIG_FILE, config_from_args, prepare_dir
-from experiments.config_file import CampaignConfig, missing_keys
-from experiments.results_io import SERIES_FILE, TRIALS_FILE
-from experiments.unknown_goal import UnknownGoalConfig
+from experiments.cli import campaign
+from experiments import cli
+from experiments.cli import stability as cmd_stability
+from experiments.cli.campaign import config_from_args
+from experiments.known_goal.campaign import CONFIG_FILE, prepare_dir
+from experiments.known_goal.config import CampaignConfig, missing_keys
+from experiments.known_goal.tables import SERIES_FILE, TRIALS_FILE
+from experiments.unknown_goal.experiment import UnknownGoalConfig
 
 GARBAGE = b"\x00\xff\xfe\x89PNG\r\n\x1a\n\xc3\x28 not text \xa0\xa1"
 NOT_UTF8 = "volunteer,technique\n0,VAF\xe9\n".encode("latin-1")  # text, but Latin-1

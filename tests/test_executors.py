@@ -6,8 +6,8 @@ from typing import NamedTuple
 import pytest
 
 from experiments.errors import ExperimentConfigError, ResumeError
-from experiments.executors import executor, read_rows, run_sweep
-from experiments.stability import StabilityConfig, StabilityRow, jobs, simulate_point
+from experiments.sweeps.executors import executor, read_rows, run_sweep
+from experiments.stability.sweep import StabilityConfig, StabilityRow, jobs, simulate_point
 
 
 class Job(NamedTuple):

@@ -15,9 +15,9 @@ import pytest
 from controller.config import SafetyConfig
 from controller.types import Measurement
 from experiments import cli
-from experiments.config_file import CampaignConfig
+from experiments.known_goal.config import CampaignConfig
 from experiments.errors import ExperimentConfigError
-from experiments.fault_campaign import (
+from experiments.faults.campaign import (
     CSV_FILE,
     MD_FILE,
     FaultCampaignConfig,

@@ -17,7 +17,7 @@ from scipy import signal
 
 import sim
 from controller.config import ControllerConfig
-from experiments import gym_baselines
+from experiments.learning import baselines as gym_baselines
 from human_model.operator import Operator
 from human_model.task import Task
 from sim.errors import SimConfigError, SimError

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from experiments.errors import ExperimentConfigError
-from experiments.metrics import PROFILE_POINTS, MetricsConfig, compute_metrics, definitions, normalised_time_profile
-from experiments.results_io import DampingProfile
-from experiments.summary import damping_shape, stats
+from experiments.known_goal.metrics import PROFILE_POINTS, MetricsConfig, compute_metrics, definitions, normalised_time_profile
+from experiments.known_goal.tables import DampingProfile
+from experiments.known_goal.summary import damping_shape, stats
 
 T = 0.004  # control period [s]
 CFG = MetricsConfig()  # onset 2 N, goal radius 0.03 m

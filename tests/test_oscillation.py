@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from experiments.errors import ExperimentConfigError
-from experiments.oscillation import OscillationThresholds, oscillation_index
+from experiments.stability.oscillation import OscillationThresholds, oscillation_index
 
 DT_S = 0.004
 T_S = np.arange(0.0, 5.0, DT_S)

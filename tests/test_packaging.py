@@ -124,3 +124,25 @@ def test_wheel_ships_the_model(tmp_path):
             assert name in names, f"{name} is not in {wheel.name}"
         assert zf.read("models/irb140/irb140.xml") == models.mjcf_path().read_bytes()
         assert zf.read("models/irb140/scene.xml") == models.scene_path().read_bytes()
+
+
+def test_the_packages_export_their_public_names_lazily():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, controller, sim\n"
+        "assert 'pinocchio' not in sys.modules and 'mujoco' not in sys.modules, 'exports load on first use'\n"
+        "for pkg in (controller, sim):\n"
+        "    for name in pkg.__all__:\n"
+        "        assert getattr(pkg, name) is not None, name\n"
+        "from controller import AdmittanceController, ControllerConfig, Kinematics\n"
+        "from sim import run_trial, TrialSpec\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    import controller
+
+    with pytest.raises(AttributeError, match="no attribute 'Nope'"):
+        controller.Nope  # noqa: B018

@@ -15,7 +15,7 @@ from controller import plugins
 from controller.config import ControllerConfig
 from controller.errors import ConfigError
 from experiments.errors import ExperimentConfigError
-from experiments.config_file import CampaignConfig
+from experiments.known_goal.config import CampaignConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text(encoding="utf-8")

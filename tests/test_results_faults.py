@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments.campaign import TrialJob, TrialOutput, run_campaign, simulate_trial
-from experiments.cmd_stability import render_summary as render_stability_summary
-from experiments.cmd_unknown_goal import render_summary as render_unknown_goal_summary
-from experiments.config_file import CampaignConfig
-from experiments.executors import read_rows, run_sweep
-from experiments.known_goal import trial_list
-from experiments.results_io import TRIAL_COLUMNS, TRIALS_FILE, read_trials
-from experiments.stability import StabilityConfig, StabilityJob, StabilityRow, analyse, simulate_point
-from experiments.summary import controller_events, write_report
-from experiments.unknown_goal import UnknownGoalConfig, UnknownGoalRow, goal_stats
+from experiments.known_goal.campaign import TrialJob, TrialOutput, run_campaign, simulate_trial
+from experiments.cli.stability import render_summary as render_stability_summary
+from experiments.cli.unknown_goal import render_summary as render_unknown_goal_summary
+from experiments.known_goal.config import CampaignConfig
+from experiments.sweeps.executors import read_rows, run_sweep
+from experiments.known_goal.trials import trial_list
+from experiments.known_goal.tables import TRIAL_COLUMNS, TRIALS_FILE, read_trials
+from experiments.stability.sweep import StabilityConfig, StabilityJob, StabilityRow, analyse, simulate_point
+from experiments.known_goal.summary import controller_events, write_report
+from experiments.unknown_goal.experiment import UnknownGoalConfig, UnknownGoalRow, goal_stats
 from sim.fault_injection import FaultSpec
 from sim.fault_tally import COLUMNS, NO_FAULTS, FaultSummary
 from sim.loop import LoopOutcome
@@ -112,7 +112,7 @@ def test_a_real_trials_fault_summary_is_its_row(tmp_path):
     cfg = CampaignConfig(sim=SimConfig(faults=faults)).with_experiment(volunteers=1, reps=1, time_limit_s=1.5,
                                                                        techniques=("VAF",))
     trial = trial_list(cfg.experiment)[0]
-    from experiments.campaign import trial_spec
+    from experiments.known_goal.campaign import trial_spec
     from sim.trial import run_trial
 
     direct = run_trial(trial_spec(TrialJob(trial, cfg))).faults

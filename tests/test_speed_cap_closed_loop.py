@@ -14,7 +14,8 @@ from controller.controller import AdmittanceController
 from sim.ft_sensor import FtSensor
 from sim.loop import run_loop
 from sim.plant import Plant
-from sim.trial import SimConfig, _kinematics, hands_off_tare
+from sim.closed_loop import hands_off_tare
+from sim.trial import SimConfig, _kinematics
 
 CAP_M_S = 0.25
 

@@ -5,7 +5,7 @@ import dataclasses
 import pytest
 
 from experiments.errors import ExperimentConfigError
-from experiments.stability import (
+from experiments.stability.sweep import (
     StabilityConfig,
     StabilityJob,
     StabilityRow,

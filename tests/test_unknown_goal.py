@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from experiments.errors import ExperimentConfigError
-from experiments.unknown_goal import (
+from experiments.unknown_goal.experiment import (
     UnknownGoalConfig,
     UnknownGoalJob,
     draw_goals,

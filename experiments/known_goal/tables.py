@@ -1,19 +1,10 @@
 """The campaign's files: trials.csv and series.csv (append-only, crash-safe), damping_profile.csv.
 
-A row is written with one `write`, then flushed and fsynced, so after a crash a file holds whole rows
-plus at most one partial last line, which the readers drop. Floats are written with `repr`, which reads
-back to the same float: a resumed campaign's table equals an uninterrupted one. NaN (e.g. "no fault
-time") is read back as the one `math.nan` object and `same_nan` gives rows from worker processes the
-same object, so rows holding NaN still compare equal (tuple equality checks identity first).
-A file that is not UTF-8 text or not CSV is a ResultsFormatError naming the file.
+How cells and rows are written and read back (exactly, durably, atomically): experiments/sweeps/table_io.py.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import math
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -21,10 +12,18 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from experiments.errors import ResultsFormatError
-from experiments.known_goal import TrialKey
-from experiments.metrics import PROFILE_POINTS
+from experiments.known_goal.trials import TrialKey
+from experiments.known_goal.metrics import PROFILE_POINTS
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import NO_FAULTS, FaultSummary
+from experiments.sweeps.table_io import (
+    fault_summary_from,
+    format_value,
+    parse_bool,
+    parse_float,
+    read_csv_rows,
+    write_rows_atomic,
+)
 
 TRIALS_FILE = "trials.csv"
 SERIES_FILE = "series.csv"
@@ -96,7 +95,7 @@ class TrialRow(NamedTuple):
                 path_length_m=parse_float(rec["path_length_m"]),
                 energy_abs_J=parse_float(rec["energy_abs_J"]),
                 energy_net_J=parse_float(rec["energy_net_J"]),
-                reached=_parse_bool(rec["reached"]),
+                reached=parse_bool(rec["reached"]),
                 end=rec["end"],
                 fault=rec["fault"],
                 volunteer_params=tuple((c, rec[c]) for c in header[len(TRIAL_COLUMNS) :]),
@@ -130,54 +129,14 @@ class DampingProfile(NamedTuple):
     n_trials: int
 
 
-def format_value(value: Any) -> str:
-    """A cell's text: true/false, floats by repr (exact round trip), numpy scalars as Python ones."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
-def _parse_bool(text: str) -> bool:
-    if text not in ("true", "false"):
-        raise ValueError(f"{text!r} is not true/false")
-    return text == "true"
 
 
-def parse_float(text: str) -> float:
-    """A float cell; NaN as the one `math.nan` object (see the module docstring)."""
-    value = float(text)
-    return math.nan if math.isnan(value) else value
 
 
-def same_nan(row: Any) -> Any:
-    """A NamedTuple row (nested ones too) with every NaN field replaced by the one `math.nan` object."""
-    if not isinstance(row, tuple) or not hasattr(row, "_fields"):
-        return row
-    changes = {}
-    for name, value in zip(row._fields, row):
-        if isinstance(value, float) and math.isnan(value) and value is not math.nan:
-            changes[name] = math.nan
-        elif isinstance(value, tuple) and hasattr(value, "_fields"):
-            fixed = same_nan(value)
-            if fixed is not value:
-                changes[name] = fixed
-    return row._replace(**changes) if changes else row
 
 
-def fault_summary_from(cells: Mapping[str, str]) -> FaultSummary:
-    """The FaultSummary of a table row, from its FAULT_COLUMNS cells (ValueError/KeyError if malformed)."""
-    types = {"controller_fault": str, "controller_fault_t_s": parse_float, "held_s": parse_float}
-    values = {}
-    for name in FAULT_COLUMNS:
-        parse = types.get(name, int)
-        values[name] = parse(cells[name])
-        if parse is int and values[name] < 0:
-            raise ValueError(f"{name}={values[name]} must be a count >= 0")
-    return FaultSummary(**values)
 
 
 def flatten_params(params: Mapping[str, Any], prefix: str = VOLUNTEER_PREFIX) -> tuple[tuple[str, str], ...]:
@@ -196,69 +155,14 @@ def flatten_params(params: Mapping[str, Any], prefix: str = VOLUNTEER_PREFIX) ->
 # --- append-only files ---------------------------------------------------------------------------
 
 
-def _csv_line(cells: Iterable[str]) -> str:
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(cells)
-    return buf.getvalue()
 
 
-def read_text(path: Path) -> str:
-    """A results file's text; ResultsFormatError naming the file if it is not UTF-8 text (e.g. binary garbage)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ResultsFormatError(
-            f"{path}: not a results file written by this code (not UTF-8 text: byte {exc.object[exc.start]:#04x} "
-            f"at offset {exc.start}); move it away or choose another --out"
-        ) from None
-    except OSError as exc:
-        raise ResultsFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    if "\x00" in text:
-        raise ResultsFormatError(f"{path}: not a results file written by this code (it holds NUL bytes); "
-                                 "move it away or choose another --out")
-    return text
 
 
-def read_csv_rows(path: Path) -> list[list[str]]:
-    """All complete rows of a CSV file written by `AppendOnlyCsv` (a partial last line is dropped)."""
-    text = read_text(path)
-    if not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    try:
-        return list(csv.reader(io.StringIO(text)))
-    except csv.Error as exc:
-        raise ResultsFormatError(f"{path}: not a CSV file written by this code ({exc})") from None
 
 
-class AppendOnlyCsv:
-    """A CSV file that only grows by whole, durable rows. One writer (the campaign's parent process)."""
-
-    def __init__(self, path: Path, header: Sequence[str]) -> None:
-        self.path = path
-        self.header = tuple(header)
-        new = not path.exists() or path.stat().st_size == 0
-        self._file = open(path, "a", encoding="utf-8", newline="")
-        if new:
-            self.append(self.header)
-
-    def append(self, cells: Sequence[str]) -> None:
-        if len(cells) != len(self.header):
-            raise ResultsFormatError(f"{self.path.name}: a row of {len(cells)} cells under {len(self.header)} columns")
-        self._file.write(_csv_line(cells))
-        self._file.flush()
-        os.fsync(self._file.fileno())
-
-    def close(self) -> None:
-        self._file.close()
 
 
-def _write_atomic(path: Path, rows: Iterable[Sequence[str]]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as f:
-        f.writelines(_csv_line(r) for r in rows)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 # --- trials.csv ----------------------------------------------------------------------------------
@@ -298,7 +202,7 @@ def write_trials(path: Path, rows: Sequence[TrialRow]) -> None:
     """Replace trials.csv with these rows (atomically)."""
     if not rows:
         raise ValueError("no rows to write")
-    _write_atomic(path, [rows[0].columns(), *(r.cells() for r in rows)])
+    write_rows_atomic(path, [rows[0].columns(), *(r.cells() for r in rows)])
 
 
 # --- series.csv ----------------------------------------------------------------------------------
@@ -328,7 +232,7 @@ def read_series(path: Path) -> dict[TrialKey, TrialSeries]:
 
 
 def write_series(path: Path, series: Iterable[TrialSeries]) -> None:
-    _write_atomic(path, [SERIES_COLUMNS, *(row for s in series for row in s.rows())])
+    write_rows_atomic(path, [SERIES_COLUMNS, *(row for s in series for row in s.rows())])
 
 
 # --- damping_profile.csv -------------------------------------------------------------------------
@@ -340,4 +244,4 @@ def write_damping_profiles(path: Path, profiles: Sequence[DampingProfile]) -> No
         for i in range(len(p.t_norm)):
             vals = (p.t_norm[i], p.d_mean[i], p.d_p25[i], p.d_p75[i])
             rows.append([p.technique, *(f"{v:.6g}" for v in vals), str(p.n_trials)])
-    _write_atomic(path, rows)
+    write_rows_atomic(path, rows)

@@ -47,9 +47,9 @@ class PairedStat(NamedTuple):
 def simulate(args: tuple[object, str]) -> AxisTrial:
     """One campaign trial with the axis solver `solver` (module level: picklable for the worker pool)."""
     from controller.config import ControllerConfig
-    from experiments.campaign import TrialJob, trial_spec
-    from experiments.config_file import CampaignConfig
-    from experiments.metrics import compute_metrics
+    from experiments.known_goal.campaign import TrialJob, trial_spec
+    from experiments.known_goal.config import CampaignConfig
+    from experiments.known_goal.metrics import compute_metrics
     from sim.trial import run_trial
 
     trial, solver = args
@@ -87,8 +87,8 @@ def paired(rows: Sequence[AxisTrial], other: str) -> list[PairedStat]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from experiments.config_file import CampaignConfig
-    from experiments.known_goal import trial_list
+    from experiments.known_goal.config import CampaignConfig
+    from experiments.known_goal.trials import trial_list
 
     parser = argparse.ArgumentParser(prog="vaf bench axis-campaign", description=__doc__.split("\n")[0])
     parser.add_argument("--solver", default="nlp-sqp", choices=["nlp-sqp", "nlp-ipopt", "qrqp", "qpoases", "osqp"])

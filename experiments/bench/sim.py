@@ -22,10 +22,11 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from experiments.arguments import MAX_WORKERS, default_workers, int_in
-from experiments.campaign import TrialJob, run_campaign, trial_spec
-from experiments.config_file import CampaignConfig
-from experiments.known_goal import trial_list
+from experiments.sweeps.executors import MAX_WORKERS, default_workers
+from experiments.cli.arguments import int_in
+from experiments.known_goal.campaign import TrialJob, run_campaign, trial_spec
+from experiments.known_goal.config import CampaignConfig
+from experiments.known_goal.trials import trial_list
 
 TARGET_CLOSED_LOOP_RTF = 50.0
 TARGET_FULL_CAMPAIGN_S = 180.0

@@ -22,7 +22,7 @@ the cap, or a busy machine). Each NLP solver's v1 is compared with the DAQP QP's
 (both "optimal"), in groups: near the column, uniform starting outside every zone, uniform starting inside
 one. The last line printed is a JSON object.
 
-    python -m experiments.bench_qp [--calls N] [--states N] [--nlp-calls N] [--solvers daqp,nlp-sqp,...]
+    python -m experiments.bench.qp [--calls N] [--states N] [--nlp-calls N] [--solvers daqp,nlp-sqp,...]
 """
 
 import argparse

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -25,8 +24,9 @@ from controller.config import PRESETS, ControllerConfig, from_dict, to_dict
 from controller.errors import ConfigError
 from experiments.errors import ExperimentConfigError
 from experiments.geometry import check_grip_point, check_safety_limits
-from experiments.known_goal import KnownGoalConfig
-from experiments.metrics import MetricsConfig
+from experiments.known_goal.trials import KnownGoalConfig
+from experiments.known_goal.metrics import MetricsConfig
+from experiments.sweeps.config import dotted, flatten
 from sim.trial import SimConfig
 
 SECTIONS = ("experiment", "metrics", "controllers", "sim")
@@ -153,22 +153,6 @@ class CampaignConfig:
         return cls.loads(text, str(path))
 
 
-def load_sweep_config(cls: type[T], path: str | Path, overrides: Mapping[str, Any] | None = None) -> T:
-    """A sweep's configuration dataclass from a TOML file (a results folder's config.toml or one's own: missing
-    keys take their defaults, unknown keys are errors), with `overrides` (e.g. command-line flags) applied."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ExperimentConfigError(f"config file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ExperimentConfigError(f"config file {str(path)!r} cannot be read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ExperimentConfigError(f"{path}: invalid TOML: {exc}") from None
-    try:
-        return replace(from_dict(cls, data), **(overrides or {}))
-    except (ConfigError, ExperimentConfigError) as exc:
-        raise ExperimentConfigError(f"{path}: {dotted(str(exc))}") from None
 
 
 @functools.lru_cache(maxsize=1)
@@ -210,45 +194,20 @@ def _merged(base: dict[str, Any], override: Any, where: str) -> dict[str, Any]:
     return out
 
 
-_WHERE_KEY = re.compile(r"^(?P<where>[A-Za-z_][\w.\-\[\]]*): (?P<key>[A-Za-z_][\w.\[\]]*)=")
 
 
-def dotted(message: str) -> str:
-    """'controllers.VAF: joint_refs.margin_rad=3.0 must ...' -> 'controllers.VAF.joint_refs.margin_rad=3.0 must ...'.
-
-    A key that already repeats the end of its section ('sim.plant: plant.delay_periods=') is joined once."""
-    m = _WHERE_KEY.match(message)
-    if m is None:
-        return message
-    where, key = m["where"].split("."), m["key"].split(".")
-    overlap = next((n for n in range(min(len(where), len(key)), 0, -1) if where[-n:] == key[:n]), 0)
-    return ".".join(where + key[overlap:]) + "=" + message[m.end():]
 
 
 def missing_keys(data: Mapping[str, Any], cfg: CampaignConfig) -> list[str]:
     """Dotted keys of the resolved configuration `cfg` that the parsed file `data` does not hold (sorted)."""
-    return sorted(_flat(cfg.to_dict()).keys() - _flat(data).keys())
+    return sorted(flatten(cfg.to_dict()).keys() - flatten(data).keys())
 
 
 def differences(a: CampaignConfig, b: CampaignConfig) -> list[str]:
     """Dotted keys whose values differ between two configurations, with both values."""
-    fa, fb = _flat(a.to_dict()), _flat(b.to_dict())
+    fa, fb = flatten(a.to_dict()), flatten(b.to_dict())
     return [f"{k}: {fa.get(k, '<absent>')!r} vs {fb.get(k, '<absent>')!r}" for k in sorted(fa.keys() | fb.keys()) if fa.get(k) != fb.get(k)]
 
 
-def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested tables as {dotted key: value}; an array of tables by index (sim.faults[0].kind) with its length."""
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, Mapping):
-            out.update(flatten(v, f"{prefix}{k}."))
-        elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
-            out[f"{prefix}{k}"] = f"<{len(v)} tables>"
-            for i, x in enumerate(v):
-                out.update(flatten(x, f"{prefix}{k}[{i}]."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
-_flat = flatten

@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.arguments import int_in, writable_file
-from experiments.config_file import CampaignConfig
+from experiments.cli.arguments import int_in
+from experiments.sweeps.table_io import writable_file
+from experiments.known_goal.config import CampaignConfig
 from experiments.errors import ExperimentConfigError
-from experiments.known_goal import MAX_VOLUNTEERS, make_task, population_seed, trial_seed
+from experiments.known_goal.trials import MAX_VOLUNTEERS, make_task, population_seed, trial_seed
 
 HELP = "record one known-goal trial to a rerun file (.rrd)"
 MAX_EVERY_K = 1000

@@ -2,7 +2,7 @@
 
 Statistics use the released trials only (the operator let go before the time limit); timeouts and faults
 are counted, and so are the trials with controller events (faults held, solver failures, speed-guard
-events: experiments/fault_report.py). A campaign without a released trial still gets its summary. The thesis's claims (EXPERIMENTS.md sec. 2) are checked one by one and the text that
+events: experiments/faults/report.py). A campaign without a released trial still gets its summary. The thesis's claims (EXPERIMENTS.md sec. 2) are checked one by one and the text that
 explains the differences is generated from the measured numbers.
 """
 
@@ -15,10 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from experiments.config_file import CampaignConfig
-from experiments.fault_report import FaultCounts, TrialEvents, count_faults, fault_table
-from experiments.metrics import PROFILE_POINTS, definitions
-from experiments.results_io import DAMPING_PROFILE_FILE, DampingProfile, TrialRow, TrialSeries, write_damping_profiles
+from experiments.known_goal.config import CampaignConfig
+from experiments.faults.report import FaultCounts, TrialEvents, count_faults, fault_table
+from experiments.known_goal.metrics import PROFILE_POINTS, definitions
+from experiments.known_goal.tables import DAMPING_PROFILE_FILE, DampingProfile, TrialRow, TrialSeries, write_damping_profiles
 
 METRICS = (  # (field, label, unit, scale from SI to the unit shown)
     ("completion_time_s", "completion time", "s", 1.0),
@@ -517,7 +517,7 @@ class ReportFiles(NamedTuple):
 
 def write_report(cfg: CampaignConfig, rows: Sequence[TrialRow], series: Sequence[TrialSeries], out_dir: Path) -> ReportFiles:
     """damping_profile.csv, figures/*.png and summary.md of a finished campaign."""
-    from experiments.figures import write_figures
+    from experiments.known_goal.figures import write_figures
 
     profiles = damping_profiles(rows, series, cfg.experiment.techniques)
     profile_path = out_dir / DAMPING_PROFILE_FILE

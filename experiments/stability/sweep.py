@@ -12,7 +12,7 @@ stiffness K and damping B = arm_damping_ratio_s · K (default 0.03 s, the least 
 population: the worst case). Every point uses the same volunteer and the same trial seed (common random
 numbers), so points differ only by their parameters.
 
-A point is unstable when, after `settle_s`, the measured force oscillates (`experiments.oscillation`:
+A point is unstable when, after `settle_s`, the measured force oscillates (`experiments.stability.oscillation`:
 share of force power above the band >= 0.3, RMS above the band >= 1 N, envelope growth >= 0.25), or the
 controller made a safety stop (its latched force limit, which ends the trial as the loop fault
 "force_limit"), or held on another fault after `settle_s`, or the loop faulted. The band is this task's voluntary band,
@@ -43,7 +43,7 @@ import numpy as np
 
 from experiments import geometry
 from experiments.errors import ExperimentConfigError
-from experiments.oscillation import VOLUNTARY_BAND_HZ, OscillationIndex, OscillationThresholds, oscillation_index
+from experiments.stability.oscillation import VOLUNTARY_BAND_HZ, OscillationIndex, OscillationThresholds, oscillation_index
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import FaultSummary
 

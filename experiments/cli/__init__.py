@@ -18,21 +18,21 @@ from typing import Any, NoReturn
 from experiments.errors import ExperimentError
 
 COMMANDS = (
-    ("campaign", "experiments.campaign"),
-    ("record", "experiments.cmd_record"),
-    ("view", "experiments.cmd_view"),
-    ("interactive", "experiments.cmd_interactive"),
-    ("gym-baselines", "experiments.cmd_gym_baselines"),
-    ("unknown-goal", "experiments.cmd_unknown_goal"),
-    ("stability", "experiments.cmd_stability"),
-    ("faults", "experiments.cmd_faults"),
+    ("campaign", "experiments.cli.campaign"),
+    ("record", "experiments.cli.record"),
+    ("view", "experiments.cli.view"),
+    ("interactive", "experiments.cli.interactive"),
+    ("gym-baselines", "experiments.cli.gym_baselines"),
+    ("unknown-goal", "experiments.cli.unknown_goal"),
+    ("stability", "experiments.cli.stability"),
+    ("faults", "experiments.cli.faults"),
 )
 BENCHMARKS = (
-    ("sim", "experiments.bench_sim"),
-    ("controller", "experiments.bench_controller"),
-    ("qp", "experiments.bench_qp"),
-    ("axis-fidelity", "experiments.bench_axis_fidelity"),
-    ("axis-campaign", "experiments.bench_axis_campaign"),
+    ("sim", "experiments.bench.sim"),
+    ("controller", "experiments.bench.controller"),
+    ("qp", "experiments.bench.qp"),
+    ("axis-fidelity", "experiments.bench.axis_fidelity"),
+    ("axis-campaign", "experiments.bench.axis_campaign"),
 )
 DISTRIBUTION = "vaf-testbed"
 EXIT_USAGE = 2

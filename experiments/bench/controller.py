@@ -10,7 +10,7 @@ measurement of its solve call. The last line printed is a JSON object. The garba
 on and nothing is pinned, so p99 includes whatever else the machine is doing (on 2 shared cores,
 being preempted for one scheduler slice shows up as ~4 ms).
 
-    python -m experiments.bench_controller [--periods N] [--seed S]
+    python -m experiments.bench.controller [--periods N] [--seed S]
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
   the action is ignored. (The VAF updates m, d every period from the filtered force, the ellipsoid and
   the axis QP, which an action held for `action_every` periods cannot reproduce exactly.)
 Every technique meets the same episodes: episode i is `reset(seed=seed + i)`, the same volunteer and
-sensor bias for all. Usage: `python -m experiments.gym_baselines --episodes 5` or `vaf gym-baselines`.
+sensor bias for all. Usage: `python -m experiments.learning.baselines --episodes 5` or `vaf gym-baselines`.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 
 import sim
 from controller.config import ControllerConfig
-from experiments.arguments import int_in
+from experiments.cli.arguments import int_in
 from sim.gym_env import REWARD_TERMS
 
 TECHNIQUES = ("VAF", "IAF-L", "IAF-M", "IAF-H")
@@ -168,7 +168,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = _Parser(prog="python -m experiments.gym_baselines", description=HELP)
+    parser = _Parser(prog="python -m experiments.learning.baselines", description=HELP)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -14,8 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from controller.errors import ConfigError
-from controller.plugins import absolute, check_reference
+from controller.plugins import checked
 from experiments.errors import ExperimentConfigError
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
 
@@ -46,11 +45,7 @@ class KnownGoalConfig:
 
     def __post_init__(self) -> None:
         if self.operator:
-            try:
-                check_reference("operator", self.operator)
-            except ConfigError as exc:
-                raise ExperimentConfigError(str(exc)) from None
-            object.__setattr__(self, "operator", absolute(self.operator))
+            object.__setattr__(self, "operator", checked("operator", self.operator, ExperimentConfigError))
         for name, hi in (("volunteers", MAX_VOLUNTEERS), ("reps", MAX_REPS)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:

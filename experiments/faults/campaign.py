@@ -38,7 +38,7 @@ import numpy as np
 
 from controller.config import PRESETS
 from experiments.errors import ExperimentConfigError
-from experiments.results_io import format_value
+from experiments.sweeps.table_io import format_value
 from sim.fault_injection import KINDS, SOLVER_KINDS, FaultSpec
 from sim.fault_tally import AXIS_QP_FAILED, COLUMNS as SUMMARY_COLUMNS, JOINT_QP_FAILED, FaultSummary
 from sim.loop import LoopOutcome, PeriodRecord
@@ -285,9 +285,9 @@ def fault_spec(kind: str, cfg: FaultCampaignConfig) -> FaultSpec:
 
 def trial_spec(job: FaultJob) -> Any:
     """The sim.trial.TrialSpec of a fault trial: the known-goal campaign's rep 0, with the fault."""
-    from experiments.campaign import TrialJob, trial_spec as campaign_trial_spec
-    from experiments.config_file import CampaignConfig
-    from experiments.known_goal import Trial, trial_seed
+    from experiments.known_goal.campaign import TrialJob, trial_spec as campaign_trial_spec
+    from experiments.known_goal.config import CampaignConfig
+    from experiments.known_goal.trials import Trial, trial_seed
 
     cfg = job.config
     # volunteer i depends only on (seed, i): a population of at least the default 10 is the campaign's
@@ -319,7 +319,7 @@ def run_fault_campaign(cfg: FaultCampaignConfig, workers: int = 1, progress: boo
     """Every (kind, technique) trial; rows in (kind, technique) order."""
     from tqdm import tqdm
 
-    from experiments.executors import run_local
+    from experiments.sweeps.executors import run_local
 
     todo = jobs(cfg)
     done: dict[tuple[str, str], FaultRow] = {}

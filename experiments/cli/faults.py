@@ -1,7 +1,7 @@
 """`vaf faults`: inject every fault kind into a VAF and an IAF-L known-goal trial and report what the controller did.
 
 Writes DIR/faults.csv (one row per (kind, technique)) and DIR/faults.md (the table, the verdict and the
-definitions; experiments/fault_campaign.py), prints the table and a verdict line, and exits 0 when every
+definitions; experiments/faults/campaign.py), prints the table and a verdict line, and exits 0 when every
 applicable fault was detected, held within the speed cap and reported, 1 otherwise.
 """
 
@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.arguments import MAX_WORKERS, int_in, writable_dir
+from experiments.sweeps.executors import MAX_WORKERS
+from experiments.cli.arguments import int_in
+from experiments.sweeps.table_io import writable_dir
 
 HELP = "inject every fault kind into a VAF and an IAF-L trial: detected, held within the speed cap, reported?"
 DEFAULT_OUT = Path("results/faults")
@@ -24,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from experiments.fault_campaign import (
+    from experiments.faults.campaign import (
         CSV_FILE,
         MD_FILE,
         FaultCampaignConfig,

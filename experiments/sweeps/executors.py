@@ -11,7 +11,7 @@ as a Ray task (one CPU each) on a local cluster of `workers` CPUs (`address=None
 same results for the same seeds.
 
 `run_sweep` runs a keyed list of jobs on either backend and appends each finished row to a CSV file at
-once (the campaign's `results_io.AppendOnlyCsv`: whole, fsynced rows); rerun with the same configuration, it runs only the keys missing from
+once (`table_io.AppendOnlyCsv`: whole, fsynced rows); rerun with the same configuration, it runs only the keys missing from
 the file, and at the end rewrites the file in job order.
 """
 
@@ -33,13 +33,29 @@ from typing import Any, NamedTuple, Protocol, TypeVar
 from tqdm import tqdm
 
 from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
-from experiments.results_io import AppendOnlyCsv, format_value, parse_float, read_csv_rows, read_text, same_nan
+from experiments.sweeps.table_io import (
+    AppendOnlyCsv,
+    format_value,
+    parse_bool,
+    parse_float,
+    read_csv_rows,
+    read_text,
+    same_nan,
+    write_text_atomic,
+)
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE = "config.toml"  # a results folder's configuration, for every sweep and the campaign
+MAX_WORKERS = 64
 REPO_ROOT = Path(__file__).resolve().parent.parent
 # Shipped to a remote cluster's workers with the code (Ray also honours .gitignore).
 _RAY_EXCLUDES = [".venv", ".git", "results", "__pycache__", "*.egg-info", ".pytest_cache", ".hypothesis", "*.rrd"]
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return min(cores, MAX_WORKERS)
 
 
 class Keyed(Protocol):
@@ -190,7 +206,7 @@ def run_sweep(
         check_same_config(config_path, config_text, csv_path.name)
     if csv_path.exists() and not config_path.exists():
         raise ResumeError(f"{csv_path} exists without its {config_path.name}: choose another --out")
-    _write_text_atomic(config_path, config_text)
+    write_text_atomic(config_path, config_text)
 
     keys = [job.key for job in jobs]
     planned = set(keys)
@@ -240,13 +256,9 @@ def _fields(row_type: type) -> tuple[str, ...]:
     return tuple(row_type._fields)  # a NamedTuple's field names, in order
 
 
-def _parse_bool(text: str) -> bool:
-    if text not in ("true", "false"):
-        raise ValueError(f"{text!r} is not true/false")
-    return text == "true"
 
 
-_PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: parse_float, bool: _parse_bool, str: str}
+_PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: parse_float, bool: parse_bool, str: str}
 
 
 def check_same_config(config_path: Path, config_text: str, table: str) -> None:
@@ -257,7 +269,7 @@ def check_same_config(config_path: Path, config_text: str, table: str) -> None:
         raise ResumeError(f"cannot resume into {config_path.parent}: {exc}") from None
     if existing == config_text:
         return
-    from experiments.config_file import flatten
+    from experiments.sweeps.config import flatten
 
     requested = flatten(tomllib.loads(config_text))
     try:
@@ -286,13 +298,6 @@ def _write_rows(csv_path: Path, header: tuple[str, ...], rows: Sequence[Any]) ->
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(header)
     writer.writerows([format_value(v) for v in row] for row in rows)
-    _write_text_atomic(csv_path, buf.getvalue())
+    write_text_atomic(csv_path, buf.getvalue())
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)

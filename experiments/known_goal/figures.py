@@ -12,8 +12,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from experiments.config_file import CampaignConfig
-from experiments.results_io import DampingProfile, TrialRow, TrialSeries
+from experiments.known_goal.config import CampaignConfig
+from experiments.known_goal.tables import DampingProfile, TrialRow, TrialSeries
 
 # The thesis's colours for figs. 4.10-4.11: IAF-L green, IAF-M magenta, IAF-H red, VAF blue.
 COLOURS = {"VAF": "tab:blue", "IAF-L": "tab:green", "IAF-M": "m", "IAF-H": "tab:red"}

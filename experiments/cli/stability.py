@@ -18,11 +18,13 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from controller.config import to_dict
-from experiments.arguments import add_execution_arguments, default_workers, int_in, writable_dir
-from experiments.config_file import load_sweep_config
-from experiments.executors import run_sweep
-from experiments.fault_report import TrialEvents, count_faults, fault_table
-from experiments.stability import (
+from experiments.cli.arguments import add_execution_arguments, int_in
+from experiments.sweeps.executors import default_workers
+from experiments.sweeps.table_io import writable_dir
+from experiments.sweeps.config import load_sweep_config
+from experiments.sweeps.executors import run_sweep
+from experiments.faults.report import TrialEvents, count_faults, fault_table
+from experiments.stability.sweep import (
     PERIOD_S,
     QUICK,
     THESIS_D_NS_PER_M,

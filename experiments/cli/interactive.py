@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from controller.config import PRESETS
-from experiments.arguments import int_in
+from experiments.cli.arguments import int_in
 
 HELP = "push the simulated handle with the mouse (MuJoCo viewer); switch techniques and move the goal live"
 EXIT_NO_DISPLAY = 1
@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from experiments.cmd_view import has_display
+    from experiments.cli.view import has_display
     from sim.interactive import InteractiveSession, run_viewer
 
     if not has_display():

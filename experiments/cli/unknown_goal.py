@@ -21,12 +21,14 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from controller.config import PRESETS, to_dict
-from experiments.arguments import add_execution_arguments, default_workers, int_in, writable_dir
-from experiments.config_file import load_sweep_config
-from experiments.executors import CONFIG_FILE, run_sweep
-from experiments.fault_report import TrialEvents, count_faults, fault_table
-from experiments.results_io import format_value
-from experiments.unknown_goal import (
+from experiments.cli.arguments import add_execution_arguments, int_in
+from experiments.sweeps.executors import default_workers
+from experiments.sweeps.table_io import writable_dir
+from experiments.sweeps.config import load_sweep_config
+from experiments.sweeps.executors import CONFIG_FILE, run_sweep
+from experiments.faults.report import TrialEvents, count_faults, fault_table
+from experiments.sweeps.table_io import format_value
+from experiments.unknown_goal.experiment import (
     MAX_GOALS,
     MAX_VOLUNTEERS,
     GoalStats,

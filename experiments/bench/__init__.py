@@ -1,0 +1,1 @@
+"""Speed and fidelity benchmarks (`vaf bench NAME`): medians, p99, ratios, MET/MISSED against targets."""

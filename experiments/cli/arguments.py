@@ -1,0 +1,41 @@
+"""Command-line argument types and the execution flags every sweep command shares."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+from experiments.sweeps.executors import BACKENDS, MAX_WORKERS, default_workers
+
+
+
+
+
+def int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """argparse type: an integer in [lo, hi]; the error names the bad value and the range."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} is out of range; valid: {lo} to {hi}")
+        return value
+
+    return parse
+
+
+def add_execution_arguments(parser: argparse.ArgumentParser) -> None:
+    """--workers, --backend, --address, --quiet: where and how a sweep's trials run."""
+    parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), metavar="W",
+                        help=f"parallel trials (default {default_workers()}: one per core)")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="where trials run: local worker processes, or Ray tasks (pip install -e .[ray])")
+    parser.add_argument("--address", metavar="ADDR",
+                        help="with --backend ray: an existing cluster (e.g. auto); default: a local one")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+
+

@@ -1,9 +1,0 @@
-"""`vaf gym-baselines`: score the VAF and the IAF presets as policies in vaf/ManualGuidance-v0.
-
-The command-line face of experiments/gym_baselines.py (HELP, add_arguments, run: the interface of
-experiments/cli.py's COMMANDS table).
-"""
-
-from experiments.gym_baselines import HELP, add_arguments, run
-
-__all__ = ["HELP", "add_arguments", "run"]
