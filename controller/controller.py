@@ -58,8 +58,8 @@ from controller.force import ForcePreprocessor
 from controller.joint_refs import JointReferenceGenerator, JointRefResult
 from controller.kinematics import Kinematics, KinematicState
 from controller.safety import Safety
-from controller.types import Command, Diagnostics, Fault, Measurement, StepResult
-from controller.vaf import ConstantLaw, LawOutput, ParameterLaw, VariableAdmittanceLaw
+from controller.types import HELD, Command, Diagnostics, Fault, LawOutput, LimitFlags, Measurement, StepResult
+from controller.vaf import ConstantLaw, ParameterLaw, VariableAdmittanceLaw
 
 _SENSOR_FAULTS = int(Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE | Fault.SENSOR_TIME)
 _STATE_NONFINITE, _STATE_RANGE, _TRACKING = int(Fault.STATE_NONFINITE), int(Fault.STATE_RANGE), int(Fault.TRACKING)
@@ -247,10 +247,9 @@ class AdmittanceController:
             self._filter.set_velocity(safe.v_m_s)
         self._q_ref = out.q_ref_next_rad
         self._t_last_step_s = t_s
-        diag = self._diagnostics(
-            t_s, out.v_achieved_m_s, law, Fault.NONE, False, safe.speed_capped, safe.workspace_clipped, out.limited,
-            out.status, guarded,
-        )  # fmt: skip
+        limits = LimitFlags(safe.speed_capped, safe.workspace_clipped, out.limited, out.status, guarded)
+        diag = Diagnostics(t_s=t_s, f_world_N=self._f, v_ref_m_s=out.v_achieved_m_s, p_world_grip=self._p_e, law=law,
+                           faults=Fault.NONE, holding=False, limits=limits)  # fmt: skip
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
 
     def inject_solver_failure(self, axis_qp: bool = False, joint_refs: bool = False) -> None:
@@ -306,25 +305,6 @@ class AdmittanceController:
             alpha = 0.0  # no scaled step met the cap (never seen): do not move
         return self._joint_refs.rescale(alpha), True
 
-    def _diagnostics(
-        self,
-        t_s: float,
-        v_ref_m_s: np.ndarray,
-        law: LawOutput,
-        faults: Fault,
-        holding: bool,
-        speed_capped: bool,
-        workspace_clipped: bool,
-        joint_limited: bool,
-        joint_refs_status: str,
-        speed_guarded: bool,
-    ) -> Diagnostics:
-        return Diagnostics(
-            t_s, self._f, v_ref_m_s, self._p_e, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m,
-            np.array(law.v1), law.s_bar, law.c, law.qp_status, law.qp_solve_us, law.qp_active, faults, holding,
-            speed_capped, workspace_clipped, joint_limited, joint_refs_status, speed_guarded,
-        )  # fmt: skip
-
     def _hold(self, t_s: float, faults: Fault, qp_status: str = "hold") -> StepResult:
         """Zero-velocity hold at the current reference; the last good force and parameters are reported."""
         self._filter.set_velocity((0.0, 0.0, 0.0))
@@ -333,7 +313,8 @@ class AdmittanceController:
         if math.isfinite(t_s):
             self._t_last_step_s = t_s
         law = self._law_out._replace(qp_status=qp_status, qp_solve_us=0.0, qp_active=())
-        diag = self._diagnostics(t_s, np.zeros(3), law, faults, True, False, False, False, "hold", False)
+        diag = Diagnostics(t_s=t_s, f_world_N=self._f, v_ref_m_s=np.zeros(3), p_world_grip=self._p_e, law=law,
+                           faults=faults, holding=True, limits=HELD)  # fmt: skip
         return StepResult(Command(self._q_ref.copy(), np.zeros(6)), diag)
 
 

@@ -53,6 +53,44 @@ class Command(NamedTuple):
     qd_ref_rad_s: np.ndarray  # (6,) [rad/s]
 
 
+class LawOutput(NamedTuple):
+    """A law's parameters for one period, and what the VAF reports about its axis (defaults: no axis)."""
+
+    m_xy_kg: float
+    d_xy_Ns_per_m: float
+    m_z_kg: float
+    d_z_Ns_per_m: float
+    v1: tuple[float, float, float] = (0.0, 0.0, 0.0)  # unit easy axis; zeros for a law without one
+    s_bar: float = 0.0  # eq. 3.31 look-ahead (1.0 for the goal axis)
+    c: float = 0.0  # cosine between force and v1
+    qp_status: str = "off"  # the QP's status, or "off" / "at_goal"
+    qp_solve_us: float = 0.0
+    qp_active: tuple[str, ...] = ()
+
+    @classmethod
+    def constant(
+        cls, m_xy_kg: float, d_xy_Ns_per_m: float, m_z_kg: float | None = None, d_z_Ns_per_m: float | None = None
+    ) -> LawOutput:
+        """Parameters without an axis; the vertical ones default to the horizontal ones (isotropic)."""
+        return cls(
+            m_xy_kg, d_xy_Ns_per_m, m_xy_kg if m_z_kg is None else m_z_kg, d_xy_Ns_per_m if d_z_Ns_per_m is None else d_z_Ns_per_m
+        )
+
+
+
+class LimitFlags(NamedTuple):
+    """Which limits acted on the commanded motion in one period."""
+
+    speed_capped: bool = False  # the Cartesian speed cap scaled the velocity down
+    workspace_clipped: bool = False  # a workspace boundary removed a velocity component
+    joint_limited: bool = False  # the joint reference generator could not deliver the velocity
+    joint_refs_status: str = "hold"  # "ok" | "limited" (a bound acted) | "failed" (solver) | "bad_input" | "hold"
+    speed_guarded: bool = False  # the final check scaled the joint step down: the grip speed cap won over joint braking
+
+
+HELD = LimitFlags()  # a hold: no limit acted, the joint references did not run
+
+
 class Diagnostics(NamedTuple):
     """What the controller did in one period (cheap to build; log it every period)."""
 
@@ -60,23 +98,10 @@ class Diagnostics(NamedTuple):
     f_world_N: np.ndarray  # (3,) human force after preprocessing (zero below the deadband) [N]
     v_ref_m_s: np.ndarray  # (3,) commanded grip velocity after safety and joint limits [m/s]
     p_world_grip: np.ndarray  # (3,) measured grip position [m]
-    m_xy_kg: float
-    d_xy_Ns_per_m: float
-    m_z_kg: float
-    d_z_Ns_per_m: float
-    v1: np.ndarray  # (3,) unit easy axis of the ellipsoid; zeros for a constant-parameter law
-    s_bar: float  # look-ahead on the minimum-curvature path, eq. 3.31 (1.0 for the goal axis)
-    c: float  # cosine between the (horizontal, if planar) force and v1; held in the deadband
-    qp_status: str  # solver status, or "off" / "at_goal" / "hold" when the QP did not run
-    qp_solve_us: float
-    qp_active: tuple[str, ...]  # active constraints reported by the axis QP
+    law: LawOutput  # m and d of this period, the VAF's axis and the axis QP's report (the last good ones in a hold)
     faults: Fault
     holding: bool  # True: zero-velocity hold at the current reference
-    speed_capped: bool  # the Cartesian speed cap scaled the velocity down
-    workspace_clipped: bool  # a workspace boundary removed a velocity component
-    joint_limited: bool  # the joint reference generator could not deliver the velocity
-    joint_refs_status: str  # "ok" | "limited" (a bound acted) | "failed" (solver) | "bad_input" | "hold"
-    speed_guarded: bool  # the final check scaled the joint step down: the grip speed cap won over joint braking
+    limits: LimitFlags
 
 
 class StepResult(NamedTuple):

@@ -21,7 +21,7 @@ Choices the thesis leaves open:
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -32,31 +32,7 @@ from controller.ellipsoid import Axes, asymmetric_damping, ellipsoid_parameter, 
 from controller.errors import ConfigError
 from controller.kinematics import KinematicState
 from controller.min_curvature import Vec3, goal_axis, min_curvature_axis
-
-
-
-class LawOutput(NamedTuple):
-    """A law's parameters for one period, and what the VAF reports about its axis (defaults: no axis)."""
-
-    m_xy_kg: float
-    d_xy_Ns_per_m: float
-    m_z_kg: float
-    d_z_Ns_per_m: float
-    v1: Vec3 = (0.0, 0.0, 0.0)  # unit easy axis; zeros for a law without one
-    s_bar: float = 0.0  # eq. 3.31 look-ahead (1.0 for the goal axis)
-    c: float = 0.0  # cosine between force and v1
-    qp_status: str = "off"  # the QP's status, or "off" / "at_goal"
-    qp_solve_us: float = 0.0
-    qp_active: tuple[str, ...] = ()
-
-    @classmethod
-    def constant(
-        cls, m_xy_kg: float, d_xy_Ns_per_m: float, m_z_kg: float | None = None, d_z_Ns_per_m: float | None = None
-    ) -> LawOutput:
-        """Parameters without an axis; the vertical ones default to the horizontal ones (isotropic)."""
-        return cls(
-            m_xy_kg, d_xy_Ns_per_m, m_xy_kg if m_z_kg is None else m_z_kg, d_xy_Ns_per_m if d_z_Ns_per_m is None else d_z_Ns_per_m
-        )
+from controller.types import LawOutput
 
 
 class ParameterLaw(Protocol):

@@ -61,11 +61,11 @@ class FaultTally:
             if not self._first:
                 self._first = fault_names(d.faults)
                 self._first_t_s = rec.t_s - (self._t0_s if self._t0_s is not None else rec.t_s)
-        if d.qp_status in (AXIS_QP_FAILED, AXIS_NLP_FAILED):
+        if d.law.qp_status in (AXIS_QP_FAILED, AXIS_NLP_FAILED):
             self._axis_failures += 1
-        if d.joint_refs_status == JOINT_QP_FAILED:
+        if d.limits.joint_refs_status == JOINT_QP_FAILED:
             self._joint_failures += 1
-        if d.speed_guarded:
+        if d.limits.speed_guarded:
             self._guarded += 1
 
     def after_hands_off(self, rec: PeriodRecord) -> None:

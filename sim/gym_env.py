@@ -294,7 +294,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
             diag: Diagnostics = rec.step.diag
             state, nxt = rec.plant, loop.state
             self._state = nxt
-            self._params = (diag.m_xy_kg, diag.d_xy_Ns_per_m)
+            self._params = (diag.law.m_xy_kg, diag.law.d_xy_Ns_per_m)
             self._f_world = diag.f_world_N
             f_high = self._high_pass(diag.f_world_N)
             effort_J += abs(float(rec.operator.force_world_N @ (nxt.p_world_grip - state.p_world_grip)))

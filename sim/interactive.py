@@ -199,7 +199,7 @@ def _draw_arrows(scn: mujoco.MjvScene, session: InteractiveSession) -> None:
         return
     p = session.state.p_world_grip
     diag = session.last.diag
-    arrows = ((np.asarray(diag.v1) * V1_ARROW_M, (1.0, 0.5, 0.0, 1.0)),
+    arrows = ((np.asarray(diag.law.v1) * V1_ARROW_M, (1.0, 0.5, 0.0, 1.0)),
               (np.asarray(diag.f_world_N) * FORCE_ARROW_M_PER_N, (0.2, 0.8, 0.2, 1.0)))
     for vector, rgba in arrows:
         if np.linalg.norm(vector) < 1e-3 or scn.ngeom >= scn.maxgeom:

@@ -285,11 +285,11 @@ class RerunRecorder:
         p = np.array(rec.plant.p_world_grip, dtype=float)
         f = np.array(out.force_world_N, dtype=float)
         scalars = (
-            diag.m_xy_kg,
-            diag.d_xy_Ns_per_m,
+            diag.law.m_xy_kg,
+            diag.law.d_xy_Ns_per_m,
             float(np.linalg.norm(f)),
             float(np.linalg.norm(rec.plant.v_world_grip)),
-            float(QP_STATUS_CODES.get(diag.qp_status, QP_STATUS_UNKNOWN)),
+            float(QP_STATUS_CODES.get(diag.law.qp_status, QP_STATUS_UNKNOWN)),
         )
         p_law = np.array(diag.p_world_grip, dtype=float)
         half, quat, law = self._law(p_law, diag)
@@ -302,7 +302,7 @@ class RerunRecorder:
             f,
             np.array(getattr(getattr(out, "diag", None), "p_world_intended", (np.nan,) * 3), dtype=float),
             scalars,
-            diag.qp_status,
+            diag.law.qp_status,
             half,
             quat,
             law,
@@ -313,29 +313,29 @@ class RerunRecorder:
         cfg = self._cfg
         planar = cfg.admittance.planar
         thin = PLANAR_ELLIPSE_HALF_THICKNESS_M / DAMPING_SCALE_M_PER_NS_PER_M
-        v1 = np.asarray(diag.v1, dtype=float)
+        v1 = np.asarray(diag.law.v1, dtype=float)
         if not np.any(v1):  # constant law: the same damping in every direction
-            half = np.array([diag.d_xy_Ns_per_m, diag.d_xy_Ns_per_m, thin if planar else diag.d_z_Ns_per_m])
+            half = np.array([diag.law.d_xy_Ns_per_m, diag.law.d_xy_Ns_per_m, thin if planar else diag.law.d_z_Ns_per_m])
             return half * DAMPING_SCALE_M_PER_NS_PER_M, np.array([0.0, 0.0, 0.0, 1.0]), None
         vaf = cfg.vaf
         axes = principal_axes(v1, self._v2_prev)
         self._v2_prev = axes.v2
         Q = axes.matrix()
-        d_v1 = vaf.d_back_Ns_per_m if vaf.asymmetric_damping and diag.c < 0 else vaf.d_min_Ns_per_m
+        d_v1 = vaf.d_back_Ns_per_m if vaf.asymmetric_damping and diag.law.c < 0 else vaf.d_min_Ns_per_m
         half = np.array([d_v1, vaf.d_max_Ns_per_m, thin if planar else vaf.d_max_Ns_per_m])
         # d_xy read along the direction u with u·v1 = c, on the side of the force.
         side = 1.0 if float(np.asarray(diag.f_world_N) @ Q[:, 1]) >= 0.0 else -1.0
-        c = min(1.0, max(-1.0, diag.c))
+        c = min(1.0, max(-1.0, diag.law.c))
         u = c * Q[:, 0] + side * math.sqrt(1.0 - c * c) * Q[:, 1]
         path = look_ahead = None
-        if vaf.axis == "min_curvature" and diag.qp_status != "at_goal":
+        if vaf.axis == "min_curvature" and diag.law.qp_status != "at_goal":
             project = (lambda x: (x[0], x[1], 0.0)) if planar else tuple
             cubic = min_curvature_path(project(p.tolist()), project(self._v_ref_prev.tolist()),
                                        project(self._goal.tolist()), vaf.tau_s)
             lift = np.array([0.0, 0.0, p[2]]) if planar else np.zeros(3)  # the planar law works at z = 0
             path = np.array([cubic.position(si) for si in np.linspace(0.0, 1.0, PATH_SAMPLES)]) + lift
-            look_ahead = np.array(cubic.position(diag.s_bar)) + lift
-        law = _LawSample(p + u * diag.d_xy_Ns_per_m * DAMPING_SCALE_M_PER_NS_PER_M, v1 * V1_ARROW_M, path, look_ahead)
+            look_ahead = np.array(cubic.position(diag.law.s_bar)) + lift
+        law = _LawSample(p + u * diag.law.d_xy_Ns_per_m * DAMPING_SCALE_M_PER_NS_PER_M, v1 * V1_ARROW_M, path, look_ahead)
         return half * DAMPING_SCALE_M_PER_NS_PER_M, rerun_quat(_quat_from_matrix(Q)), law
 
     def write(self, outcome: LoopOutcome | None = None) -> None:

@@ -97,9 +97,9 @@ class TrajectoryLog:
                 rec.plant.v_world_grip,
                 rec.operator.force_world_N,
                 d.f_world_N,
-                d.m_xy_kg,
-                d.d_xy_Ns_per_m,
-                d.v1,
+                d.law.m_xy_kg,
+                d.law.d_xy_Ns_per_m,
+                d.law.v1,
                 getattr(getattr(rec.operator, "diag", None), "p_world_intended", _NO_POINT),  # a plug-in may not say
                 d.holding,
             )

@@ -105,7 +105,7 @@ def test_the_vaf_with_the_nlp_axis_guides_within_the_cap():
         R = KIN.compute(q).R_world_sensor
         w = np.concatenate([R.T @ (np.array([-5.0, 20.0, 0.0]) + weight), np.zeros(3)])
         res = ctl.step(Measurement(t, w, t, q, np.zeros(6)))
-        assert not res.diag.holding and res.diag.qp_status == "optimal"
+        assert not res.diag.holding and res.diag.law.qp_status == "optimal"
         assert np.linalg.norm(KIN.grip_position(res.command.q_ref_rad) - KIN.grip_position(q)) / T <= 0.25 + 1e-9
         q = res.command.q_ref_rad
     assert KIN.grip_position(q)[1] > 0.1  # it moved toward the goal side

@@ -66,9 +66,9 @@ class Rig:
 def assert_all_finite(results):
     for res in results:
         d = res.diag
-        values = [d.f_world_N, d.v_ref_m_s, d.p_world_grip, d.v1, res.command.q_ref_rad, res.command.qd_ref_rad_s]
+        values = [d.f_world_N, d.v_ref_m_s, d.p_world_grip, d.law.v1, res.command.q_ref_rad, res.command.qd_ref_rad_s]
         assert all(np.all(np.isfinite(x)) for x in values)
-        assert all(math.isfinite(x) for x in (d.m_xy_kg, d.d_xy_Ns_per_m, d.m_z_kg, d.d_z_Ns_per_m, d.s_bar, d.c))
+        assert all(math.isfinite(x) for x in (d.law.m_xy_kg, d.law.d_xy_Ns_per_m, d.law.m_z_kg, d.law.d_z_Ns_per_m, d.law.s_bar, d.law.c))
 
 
 def goal_only_vaf(**vaf) -> ControllerConfig:
@@ -84,7 +84,7 @@ def test_iaf_l_constant_force_converges_to_f_over_d():
     res = rig.run(f, 100)
     np.testing.assert_allclose(res.diag.v_ref_m_s, f / 100.0, atol=2e-4)  # f/d = 0.1 m/s
     np.testing.assert_allclose((rig.p - p_before) / (100 * T), f / 100.0, atol=3e-4)  # the grip really moves so
-    assert (res.diag.m_xy_kg, res.diag.d_xy_Ns_per_m, res.diag.m_z_kg, res.diag.d_z_Ns_per_m) == (10, 100, 25, 250)
+    assert (res.diag.law.m_xy_kg, res.diag.law.d_xy_Ns_per_m, res.diag.law.m_z_kg, res.diag.law.d_z_Ns_per_m) == (10, 100, 25, 250)
     assert not res.diag.holding and res.diag.faults == Fault.NONE
     assert_all_finite(rig.results)
 
@@ -104,7 +104,7 @@ def test_speed_cap_holds_for_huge_forces_and_does_not_wind_up():
     for _ in range(250):
         res = rig.step(f)
         assert np.linalg.norm(res.diag.v_ref_m_s) <= 0.25 + 1e-9
-    assert res.diag.speed_capped
+    assert res.diag.limits.speed_capped
     v = res.diag.v_ref_m_s
     assert np.linalg.norm(v) == pytest.approx(0.25, rel=1e-3)
     np.testing.assert_allclose(v / np.linalg.norm(v), f / np.linalg.norm(f), atol=2e-3)  # direction kept
@@ -152,7 +152,7 @@ def test_bad_readings_hold_at_zero_velocity_and_report_a_fault(bad, fault):
     np.testing.assert_array_equal(res.command.q_ref_rad, q_before)
     np.testing.assert_array_equal(res.command.qd_ref_rad_s, 0.0)
     np.testing.assert_array_equal(res.diag.v_ref_m_s, 0.0)
-    assert res.diag.qp_status == "hold"
+    assert res.diag.law.qp_status == "hold"
     res = rig.step(f)  # good again: motion restarts from rest, smoothly
     assert not res.diag.holding and res.diag.faults == Fault.NONE
     assert 0.0 < np.linalg.norm(res.diag.v_ref_m_s) < 0.01
@@ -192,17 +192,17 @@ def test_vaf_damping_is_d_min_pushing_along_v1_and_d_back_pulling_back():
     to_goal = (GOAL - P0) / np.linalg.norm(GOAL - P0)
     res = rig.run(20.0 * to_goal, 50)
     d = res.diag
-    np.testing.assert_allclose(d.v1[:2], to_goal[:2] / np.linalg.norm(to_goal[:2]), atol=1e-3)
-    assert d.c == pytest.approx(1.0, abs=1e-5)
-    assert d.d_xy_Ns_per_m == pytest.approx(100.0, rel=1e-4)
-    assert d.m_xy_kg == pytest.approx(d.d_xy_Ns_per_m / 10.0)  # bandwidth mode
-    assert (d.m_z_kg, d.d_z_Ns_per_m) == (25.0, 250.0)  # planar: constant z
+    np.testing.assert_allclose(d.law.v1[:2], to_goal[:2] / np.linalg.norm(to_goal[:2]), atol=1e-3)
+    assert d.law.c == pytest.approx(1.0, abs=1e-5)
+    assert d.law.d_xy_Ns_per_m == pytest.approx(100.0, rel=1e-4)
+    assert d.law.m_xy_kg == pytest.approx(d.law.d_xy_Ns_per_m / 10.0)  # bandwidth mode
+    assert (d.law.m_z_kg, d.law.d_z_Ns_per_m) == (25.0, 250.0)  # planar: constant z
     res = rig.run(-20.0 * to_goal, 30)
-    assert res.diag.c == pytest.approx(-1.0, abs=1e-3)
-    assert res.diag.d_xy_Ns_per_m == pytest.approx(600.0, rel=1e-3)
+    assert res.diag.law.c == pytest.approx(-1.0, abs=1e-3)
+    assert res.diag.law.d_xy_Ns_per_m == pytest.approx(600.0, rel=1e-3)
     across = np.array([-to_goal[1], to_goal[0], 0.0])
     res = rig.run(20.0 * across, 5)
-    assert abs(res.diag.c) < 0.2 and 380.0 < res.diag.d_xy_Ns_per_m <= 600.0  # ~d_max across
+    assert abs(res.diag.law.c) < 0.2 and 380.0 < res.diag.law.d_xy_Ns_per_m <= 600.0  # ~d_max across
     assert_all_finite(rig.results)
 
 
@@ -210,15 +210,15 @@ def test_vaf_with_every_stage_on():
     rig = Rig(ControllerConfig.preset("VAF"))
     to_goal = (GOAL - P0) / np.linalg.norm(GOAL - P0)
     first = rig.step(20.0 * to_goal).diag
-    np.testing.assert_allclose(first.v1, to_goal, atol=0.05)  # at rest at the start: goal direction, QP-corrected
+    np.testing.assert_allclose(first.law.v1, to_goal, atol=0.05)  # at rest at the start: goal direction, QP-corrected
     res = rig.run(20.0 * to_goal, 60)
     d = res.diag
-    assert d.qp_status == "optimal" and d.qp_solve_us > 0.0
-    assert d.c > 0.99 and d.d_xy_Ns_per_m < 105.0
-    assert 0.0 < d.s_bar < 1.0
-    np.testing.assert_allclose(d.v1[2], 0.0, atol=1e-12)  # planar axis
-    res = rig.run(-20.0 * d.v1, 40)
-    assert res.diag.c < -0.99 and res.diag.d_xy_Ns_per_m > 395.0  # d_back = 400 behind
+    assert d.law.qp_status == "optimal" and d.law.qp_solve_us > 0.0
+    assert d.law.c > 0.99 and d.law.d_xy_Ns_per_m < 105.0
+    assert 0.0 < d.law.s_bar < 1.0
+    np.testing.assert_allclose(d.law.v1[2], 0.0, atol=1e-12)  # planar axis
+    res = rig.run(-20.0 * np.asarray(d.law.v1), 40)
+    assert res.diag.law.c < -0.99 and res.diag.law.d_xy_Ns_per_m > 395.0  # d_back = 400 behind
     assert_all_finite(rig.results)
 
 
@@ -227,14 +227,14 @@ def test_at_the_goal_v1_is_frozen_and_leaving_meets_d_back():
     rig = Rig(goal_only_vaf(d_back_Ns_per_m=600.0), goal=goal)
     for _ in range(1000):  # push toward the goal until inside the 1 cm goal radius
         res = rig.step(np.array([0.0, 15.0, 0.0]))
-        if res.diag.qp_status == "at_goal":
+        if res.diag.law.qp_status == "at_goal":
             break
-    assert res.diag.qp_status == "at_goal"
-    v1 = res.diag.v1.copy()
+    assert res.diag.law.qp_status == "at_goal"
+    v1 = np.array(res.diag.law.v1)
     np.testing.assert_allclose(v1, (0.0, 1.0, 0.0), atol=5e-3)
     res = rig.run(np.array([0.0, -15.0, 0.0]), 10)  # braking / pulling back out of the goal
-    np.testing.assert_array_equal(res.diag.v1, v1)
-    assert res.diag.d_xy_Ns_per_m == pytest.approx(600.0, rel=1e-3)
+    np.testing.assert_array_equal(res.diag.law.v1, v1)
+    assert res.diag.law.d_xy_Ns_per_m == pytest.approx(600.0, rel=1e-3)
     assert_all_finite(rig.results)
 
 
@@ -244,18 +244,18 @@ def test_starting_at_the_goal_never_gives_nan(preset):
     rig = Rig(cfg, goal=P0.copy())
     for f in ((0.0, 0.0, 0.0), (10.0, 0.0, 0.0), (0.0, -10.0, 5.0), (-10.0, 10.0, 0.0)):
         res = rig.run(np.array(f), 40)
-        assert np.linalg.norm(res.diag.v1) == pytest.approx(1.0)
+        assert np.linalg.norm(res.diag.law.v1) == pytest.approx(1.0)
     assert_all_finite(rig.results)
 
 
 def test_set_goal_restarts_the_task_from_the_current_position():
     rig = Rig(ControllerConfig.preset("VAF"))
     rig.run(np.array([-10.0, 10.0, 0.0]), 100)
-    assert rig.results[-1].diag.s_bar > 0.05
+    assert rig.results[-1].diag.law.s_bar > 0.05
     new_goal = np.array([0.5, -0.4, 0.45])
     rig.ctl.set_goal(new_goal)
     np.testing.assert_array_equal(rig.ctl.goal_world, new_goal)
-    assert rig.step(np.array([-10.0, 10.0, 0.0])).diag.s_bar < 0.01  # p_0 is here now
+    assert rig.step(np.array([-10.0, 10.0, 0.0])).diag.law.s_bar < 0.01  # p_0 is here now
 
 
 def test_rate_limit_bounds_parameter_changes_per_period():
@@ -263,8 +263,8 @@ def test_rate_limit_bounds_parameter_changes_per_period():
     to_goal = (GOAL - P0) / np.linalg.norm(GOAL - P0)
     rig.run(20.0 * to_goal, 200)
     rig.run(-20.0 * to_goal, 200)
-    d = np.array([r.diag.d_xy_Ns_per_m for r in rig.results])
-    m = np.array([r.diag.m_xy_kg for r in rig.results])
+    d = np.array([r.diag.law.d_xy_Ns_per_m for r in rig.results])
+    m = np.array([r.diag.law.m_xy_kg for r in rig.results])
     assert np.max(np.abs(np.diff(d))) <= 1000.0 * T + 1e-9
     np.testing.assert_allclose(m, d / 10.0, rtol=1e-12)  # bandwidth mode: m follows the limited d
     assert d.min() == pytest.approx(100.0, rel=1e-3) and d[-1] == pytest.approx(400.0, rel=1e-3)
@@ -274,9 +274,9 @@ def test_mass_ellipsoid_mode():
     rig = Rig(goal_only_vaf(mass_mode="ellipsoid", m_min_kg=5.0, m_max_kg=30.0))
     to_goal = (GOAL - P0) / np.linalg.norm(GOAL - P0)
     res = rig.run(20.0 * to_goal, 30)
-    assert res.diag.m_xy_kg == pytest.approx(5.0, rel=1e-4)
+    assert res.diag.law.m_xy_kg == pytest.approx(5.0, rel=1e-4)
     res = rig.run(-20.0 * to_goal, 30)
-    assert res.diag.m_xy_kg == pytest.approx(5.0, rel=1e-3)  # the mass ellipsoid is symmetric
+    assert res.diag.law.m_xy_kg == pytest.approx(5.0, rel=1e-3)  # the mass ellipsoid is symmetric
 
 
 def test_non_planar_vaf_uses_one_set_of_parameters_for_all_axes():
@@ -289,9 +289,9 @@ def test_non_planar_vaf_uses_one_set_of_parameters_for_all_axes():
     rig = Rig(cfg, goal=goal)
     to_goal = (goal - P0) / np.linalg.norm(goal - P0)
     d = rig.run(20.0 * to_goal, 50).diag
-    np.testing.assert_allclose(d.v1, to_goal, atol=0.02)
-    assert d.d_xy_Ns_per_m == d.d_z_Ns_per_m and d.m_xy_kg == d.m_z_kg
-    assert d.d_xy_Ns_per_m < 101.0
+    np.testing.assert_allclose(d.law.v1, to_goal, atol=0.02)
+    assert d.law.d_xy_Ns_per_m == d.law.d_z_Ns_per_m and d.law.m_xy_kg == d.law.m_z_kg
+    assert d.law.d_xy_Ns_per_m < 101.0
 
 
 def test_the_reference_stays_inside_the_box():
@@ -303,7 +303,7 @@ def test_the_reference_stays_inside_the_box():
     for _ in range(300):
         res = rig.step(np.array([0.0, 10.0, 30.0]))  # up into the lid, and sideways
         assert rig.p[2] <= z_top + 1e-7
-    assert res.diag.workspace_clipped
+    assert res.diag.limits.workspace_clipped
     assert rig.p[2] == pytest.approx(z_top, abs=1e-6)
     assert rig.p[1] > 0.05  # keeps sliding along the lid
 
@@ -347,7 +347,7 @@ def test_an_injected_law_replaces_the_configured_one():
     rig.ctl.tare(reading((0.0, 0.0, 0.0), rig.q), rig.q)
     rig.ctl.reset(rig.q, GOAL, 0.0)
     res = rig.run(np.array([0.0, 4.0, 0.0]), 300)
-    assert rig.ctl.law is law and (res.diag.m_xy_kg, res.diag.d_xy_Ns_per_m) == (4.0, 40.0)
+    assert rig.ctl.law is law and (res.diag.law.m_xy_kg, res.diag.law.d_xy_Ns_per_m) == (4.0, 40.0)
     np.testing.assert_allclose(res.diag.v_ref_m_s, (0.0, 0.1, 0.0), atol=2e-4)
 
 

@@ -297,8 +297,8 @@ def test_the_speed_guard_wins_over_joint_braking_and_reports_it():
     for _ in range(1500):
         res, q_prev = rig.step((30.0, 0.0, 0.0))
         assert grip_chord_speed(q_prev, res.command.q_ref_rad) <= CAP + 1e-9
-        guarded += res.diag.speed_guarded
-        assert res.diag.joint_refs_status in ("ok", "limited", "failed", "bad_input")
+        guarded += res.diag.limits.speed_guarded
+        assert res.diag.limits.joint_refs_status in ("ok", "limited", "failed", "bad_input")
     assert guarded > 0
 
 
@@ -307,11 +307,11 @@ def test_injected_solver_failures_are_reported_and_cleared():
     rig.run((20.0, 0.0, 0.0), 20)
     rig.ctl.inject_solver_failure(axis_qp=True, joint_refs=True)
     res, q_prev = rig.step((20.0, 0.0, 0.0))
-    assert res.diag.qp_status == "fallback_solver_failed" and res.diag.joint_refs_status == "failed"
+    assert res.diag.law.qp_status == "fallback_solver_failed" and res.diag.limits.joint_refs_status == "failed"
     assert grip_chord_speed(q_prev, res.command.q_ref_rad) <= CAP + 1e-9
     rig.ctl.inject_solver_failure()
     res, _ = rig.step((20.0, 0.0, 0.0))
-    assert res.diag.qp_status == "optimal" and res.diag.joint_refs_status in ("ok", "limited")
+    assert res.diag.law.qp_status == "optimal" and res.diag.limits.joint_refs_status in ("ok", "limited")
 
 
 # --- configuration checked when loaded ----------------------------------------------------------------
@@ -365,7 +365,7 @@ def test_released_enabling_switch_holds_without_a_fault_even_when_pushed() -> No
         res, q_prev = rig.step((20.0, 0.0, 0.0), enabled=False)
         assert res.diag.holding
         if k < n_delay:
-            assert res.diag.qp_status == "disabled" and not res.diag.faults, k
+            assert res.diag.law.qp_status == "disabled" and not res.diag.faults, k
         elif k > n_delay:
             assert res.diag.faults == Fault.SENSOR_BIAS, k
         assert np.array_equal(res.command.q_ref_rad, q_prev) and not np.any(res.command.qd_ref_rad_s)

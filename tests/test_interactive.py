@@ -17,6 +17,7 @@ def _push(session: InteractiveSession, push: np.ndarray, seconds: float) -> list
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
     return float(np.degrees(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1.0, 1.0))))
 
 
@@ -67,12 +68,12 @@ def test_switching_technique_changes_m_and_d():
         s.set_technique(name)
         diag = _push(s, f, 0.1)[-1].diag
         assert s.technique == name
-        assert (diag.m_xy_kg, diag.d_xy_Ns_per_m) == (m_kg, d_Ns_per_m)
+        assert (diag.law.m_xy_kg, diag.law.d_xy_Ns_per_m) == (m_kg, d_Ns_per_m)
         assert s.status().d_xy_Ns_per_m == d_Ns_per_m
     s.set_technique("VAF")
     diag = _push(s, f, 0.3)[-1].diag  # pushing toward the goal: d falls toward d_min = 100
-    assert 100.0 <= diag.d_xy_Ns_per_m < 200.0
-    np.testing.assert_allclose(diag.m_xy_kg, diag.d_xy_Ns_per_m / 10.0)  # m = d / bandwidth
+    assert 100.0 <= diag.law.d_xy_Ns_per_m < 200.0
+    np.testing.assert_allclose(diag.law.m_xy_kg, diag.law.d_xy_Ns_per_m / 10.0)  # m = d / bandwidth
     with pytest.raises(SimConfigError, match="technique"):
         s.set_technique("IAF-X")
 
@@ -80,12 +81,12 @@ def test_switching_technique_changes_m_and_d():
 def test_moving_the_goal_turns_the_vafs_v1():
     """At rest v1 points at the goal (eq. 3.30 with zero velocity); moving the goal turns it."""
     s = InteractiveSession("VAF")
-    v1_before = _push(s, np.zeros(3), 0.05)[-1].diag.v1
+    v1_before = _push(s, np.zeros(3), 0.05)[-1].diag.law.v1
     p = s.state.p_world_grip
     old_goal, new_goal = s.goal_world, p + np.array([0.4, 0.0, 0.0])
     s.move_goal((new_goal - old_goal)[:2])
     np.testing.assert_allclose(s.goal_world[:2], new_goal[:2])
-    v1_after = _push(s, np.zeros(3), 0.05)[-1].diag.v1
+    v1_after = _push(s, np.zeros(3), 0.05)[-1].diag.law.v1
     assert _angle_deg(v1_before, v1_after) > 45.0
     assert _angle_deg(v1_after, new_goal - p) < _angle_deg(v1_after, old_goal - p)
     s.reset_goal()

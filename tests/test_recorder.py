@@ -200,28 +200,28 @@ def test_damping_ellipse_has_the_controllers_axes(vaf_recorded, vaf_spec):
     points = rec.single("world/law/operating_point", "Points3D:positions")
     assert len(quats) == len(diags)
     np.testing.assert_allclose(centers, [d.p_world_grip for d in diags], atol=2e-6)
-    assert any(d.c < 0 for d in diags) and any(d.c > 0.9 for d in diags)  # both half-ellipses are shown
+    assert any(d.law.c < 0 for d in diags) and any(d.law.c > 0.9 for d in diags)  # both half-ellipses are shown
     for q, h, c, p, d in zip(quats, half, centers, points, diags):
         R = _rotation(q)
-        np.testing.assert_allclose(R[:, 0], d.v1, atol=2e-6)
+        np.testing.assert_allclose(R[:, 0], d.law.v1, atol=2e-6)
         np.testing.assert_allclose(R[:, 2], (0, 0, 1), atol=2e-6)  # planar law: the ellipse is horizontal
-        d_v1 = vaf.d_back_Ns_per_m if d.c < 0 else vaf.d_min_Ns_per_m
+        d_v1 = vaf.d_back_Ns_per_m if d.law.c < 0 else vaf.d_min_Ns_per_m
         scale = DAMPING_SCALE_M_PER_NS_PER_M
         np.testing.assert_allclose(h, (d_v1 * scale, vaf.d_max_Ns_per_m * scale, PLANAR_ELLIPSE_HALF_THICKNESS_M), rtol=1e-6)
         x = R.T @ (p - c)
         np.testing.assert_allclose(np.hypot(x[0] / h[0], x[1] / h[1]), 1.0, atol=1e-4)
-    v1 = np.array([d.v1 for d in diags])
+    v1 = np.array([d.law.v1 for d in diags])
     np.testing.assert_allclose(rec.single("world/law/v1", "Arrows3D:vectors"), v1 * V1_ARROW_M, atol=1e-6)
-    np.testing.assert_allclose(rec.single("plots/d_xy_Ns_per_m", "Scalars:scalars"), [d.d_xy_Ns_per_m for d in diags])
+    np.testing.assert_allclose(rec.single("plots/d_xy_Ns_per_m", "Scalars:scalars"), [d.law.d_xy_Ns_per_m for d in diags])
     codes = rec.single("plots/qp_status", "Scalars:scalars")
-    np.testing.assert_array_equal(codes, [QP_STATUS_CODES[d.qp_status] for d in diags])
+    np.testing.assert_array_equal(codes, [QP_STATUS_CODES[d.law.qp_status] for d in diags])
 
 
 def test_min_curvature_path_runs_from_the_grip_to_the_goal(vaf_recorded):
     _, log, rec = vaf_recorded
     diags = log.diags
     paths = rec.values("world/law/min_curvature_path", "LineStrips3D:strips")
-    away = [d for d in diags if d.qp_status != "at_goal"]
+    away = [d for d in diags if d.law.qp_status != "at_goal"]
     assert 0 < len(paths) == len(away) < len(diags)  # none once v1 is frozen at the goal
     for strips, d in zip(paths, away):
         pts = np.array(strips[0])

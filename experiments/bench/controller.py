@@ -124,8 +124,8 @@ def _replay(preset: str, periods: int, seed: int, kin: Kinematics) -> Timings:
         res = ctl.step(meas)
         step_ns[k] = time.perf_counter_ns() - t0
         q, v_grip = res.command.q_ref_rad, res.diag.v_ref_m_s
-        if res.diag.qp_solve_us > 0.0:
-            qp_us.append(res.diag.qp_solve_us)
+        if res.diag.law.qp_solve_us > 0.0:
+            qp_us.append(res.diag.law.qp_solve_us)
         if res.diag.holding:
             raise RuntimeError(f"the benchmark trajectory faulted at t={t:.3f} s: {res.diag.faults!r}")
     return Timings(step_ns, np.array(qp_us))

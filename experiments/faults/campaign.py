@@ -146,7 +146,7 @@ class FaultProbe:
     def after_period(self, rec: PeriodRecord) -> None:
         d = rec.step.diag
         self._rows.append((
-            int(d.faults), bool(d.holding), d.qp_status, d.joint_refs_status,
+            int(d.faults), bool(d.holding), d.law.qp_status, d.limits.joint_refs_status,
             np.array(rec.plant.p_world_grip, dtype=float), np.array(rec.plant.v_world_grip, dtype=float),
             np.array(rec.plant.q_rad, dtype=float), np.array(rec.step.command.q_ref_rad, dtype=float),
             float(np.linalg.norm(d.v_ref_m_s)),
