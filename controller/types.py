@@ -66,6 +66,9 @@ class LawOutput(NamedTuple):
     qp_status: str = "off"  # the QP's status, or "off" / "at_goal"
     qp_solve_us: float = 0.0
     qp_active: tuple[str, ...] = ()
+    # the ellipsoid's damping semi-axes along v1, v2, v3 this period (eq. 3.6; d_back along v1 behind the goal
+    # half-space) [N·s/m]; zeros for a law without an ellipsoid
+    d_semi_axes_Ns_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
     def constant(

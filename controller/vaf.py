@@ -127,7 +127,7 @@ class VariableAdmittanceLaw:
         self.set_goal(p_world_grip, goal_world)
         self._v1 = goal_axis(self._p_start, self._p_goal, self._v1)
         m_z, d_z = self._z_parameters()
-        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, 0.0, 0.0, "off", 0.0, ())
+        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, 0.0, 0.0, "off", 0.0, (), self._semi_axes())
 
     def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
         """New goal; the task (p_0 of eq. 3.31) starts where the grip is now."""
@@ -174,8 +174,15 @@ class VariableAdmittanceLaw:
                 m = self._mass(self._c, self._d)
                 self._m = min(max(m, self._m - self._dm_max), self._m + self._dm_max)
         m_z, d_z = self._z_parameters()
-        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, s_bar, self._c, qp_status, qp_us, qp_active)
+        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, s_bar, self._c, qp_status, qp_us, qp_active,
+                               self._semi_axes())  # fmt: skip
         return self._last
+
+    def _semi_axes(self) -> tuple[float, float, float]:
+        """The damping ellipsoid's semi-axes along v1, v2, v3 for the current c."""
+        cfg = self.cfg
+        d_v1 = cfg.d_back_Ns_per_m if cfg.asymmetric_damping and self._c < 0.0 else cfg.d_min_Ns_per_m
+        return (d_v1, cfg.d_max_Ns_per_m, cfg.d_max_Ns_per_m)
 
     def _z_parameters(self) -> tuple[float, float]:
         """(m_z, d_z): constant if planar (§7), else the law's own."""

@@ -14,7 +14,8 @@ Every `every_k` periods, on the single timeline "sim_time" (seconds since the lo
 - the operator's hand force as an arrow at the grip, and the operator's intended hand point;
 - at the grip point p_e the controller used (Diagnostics.p_world_grip, its kinematics of the measured
   q), the damping ellipse (planar law) or ellipsoid, drawn at DAMPING_SCALE_M_PER_NS_PER_M:
-  semi-axis d_min (d_back when the force points away from the goal, c < 0) along v1 and d_max across
+  the semi-axes the law reports (LawOutput.d_semi_axes_Ns_per_m: d_min, or d_back when the force points away
+  from the goal, c < 0, along v1 and d_max across
   it, z semi-axis d_z (spatial law) or a thin ellipse (planar law); the constant law's is a circle
   (sphere) of radius d. The point `operating_point` lies at d_xy along the direction whose cosine with
   v1 is c: on the ellipse whenever d = h(c) (eq. 3.6, no rate limit);
@@ -321,8 +322,8 @@ class RerunRecorder:
         axes = principal_axes(v1, self._v2_prev)
         self._v2_prev = axes.v2
         Q = axes.matrix()
-        d_v1 = vaf.d_back_Ns_per_m if vaf.asymmetric_damping and diag.law.c < 0 else vaf.d_min_Ns_per_m
-        half = np.array([d_v1, vaf.d_max_Ns_per_m, thin if planar else vaf.d_max_Ns_per_m])
+        d1, d2, d3 = diag.law.d_semi_axes_Ns_per_m  # what the law used this period
+        half = np.array([d1, d2, thin if planar else d3])
         # d_xy read along the direction u with u·v1 = c, on the side of the force.
         side = 1.0 if float(np.asarray(diag.f_world_N) @ Q[:, 1]) >= 0.0 else -1.0
         c = min(1.0, max(-1.0, diag.law.c))
