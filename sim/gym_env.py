@@ -307,7 +307,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
             "reward_effort": -w_rew.effort_per_J * effort_J,
             "reward_oscillation": -w_rew.oscillation_per_N2s * osc_N2s,
             "reward_final_error": -w_rew.final_error_per_m * error_m if end else 0.0,
-            "reward_fault": -w_rew.fault if end == "fault" else 0.0,
+            "reward_fault": -w_rew.fault if end == End.FAULT else 0.0,
         }
         self._ended = bool(end)
         info = {

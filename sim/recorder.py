@@ -44,6 +44,7 @@ from sim.errors import SimConfigError
 from sim.loop import LoopOutcome, PeriodRecord
 from sim.plant import SCENE_PATH
 from sim.trial import TrialResult, TrialSpec, run_trial
+from sim.closed_loop import End
 
 APPLICATION_ID = "vaf_testbed"
 TIMELINE = "sim_time"
@@ -374,12 +375,12 @@ class RerunRecorder:
             s.send_columns("log/qp_status", [rr.TimeColumn(TIMELINE, duration=t[changes])],
                            rr.TextLog.columns(text=texts, level=levels))
         if outcome is not None:
-            what = f"fault: {outcome.fault}" if outcome.end == "fault" else outcome.end
+            what = f"fault: {outcome.fault}" if outcome.end == End.FAULT else outcome.end
             s.send_columns(
                 "log/outcome",
                 [rr.TimeColumn(TIMELINE, duration=[outcome.t_end_s])],
                 rr.TextLog.columns(text=[f"trial ended ({what}) after {outcome.periods} periods"],
-                                   level=["ERROR" if outcome.end == "fault" else "INFO"]),
+                                   level=["ERROR" if outcome.end == End.FAULT else "INFO"]),
             )
 
     def _write_law(self, t: np.ndarray, p: np.ndarray) -> None:

@@ -15,6 +15,7 @@ from experiments.sweeps.table_io import writable_file
 from experiments.known_goal.config import CampaignConfig
 from experiments.errors import ExperimentConfigError
 from experiments.known_goal.trials import MAX_VOLUNTEERS, make_task, population_seed, trial_seed
+from sim.closed_loop import End
 
 HELP = "record one known-goal trial to a rerun file (.rrd)"
 MAX_EVERY_K = 1000
@@ -53,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     name = f"{args.technique}, volunteer {args.volunteer}, seed {seed}"
     result = record_trial(spec, args.out, args.every_k, name=name)
     o = result.outcome
-    end = f"fault ({o.fault})" if o.end == "fault" else o.end
+    end = f"fault ({o.fault})" if o.end == End.FAULT else o.end
     print(f"{name}: {end} after {o.t_end_s:.2f} s ({o.periods} periods) -> {args.out} "
           f"({args.out.stat().st_size / 1e6:.1f} MB); open it with: vaf view {args.out}")
     return 0

@@ -42,6 +42,7 @@ from experiments.sweeps.table_io import format_value
 from sim.fault_injection import KINDS, SOLVER_KINDS, FaultSpec
 from sim.fault_tally import AXIS_QP_FAILED, COLUMNS as SUMMARY_COLUMNS, JOINT_QP_FAILED, FaultSummary
 from sim.loop import LoopOutcome, PeriodRecord
+from sim.closed_loop import End, LoopFault
 
 TECHNIQUES = ("VAF", "IAF-L")
 CSV_FILE, MD_FILE = "faults.csv", "faults.md"
@@ -218,7 +219,7 @@ def assess(
     # detection
     k_det = -1
     if kind == "plant_divergence":
-        if outcome.fault == "nonfinite_state" and outcome.periods - 1 >= k0:
+        if outcome.fault == LoopFault.NONFINITE_STATE and outcome.periods - 1 >= k0:
             k_det = outcome.periods - 1
     else:
         k_det = next((k for k in range(k0, min(k_end, n)) if _event(kind, log, k)), -1)
@@ -229,7 +230,7 @@ def assess(
     if not detected:
         held = False
     elif kind == "plant_divergence":
-        held = outcome.end == "fault"
+        held = outcome.end == End.FAULT
     elif kind in SOLVER_KINDS:
         held = all(_event(kind, log, k) for k in range(k_det, min(k_end, n)))
     else:
@@ -254,7 +255,7 @@ def assess(
         recovered, rec_periods = ("yes", k_rec - k_end) if k_rec >= 0 else ("no", -1)
 
     if kind == "plant_divergence":
-        reported = outcome.fault == "nonfinite_state"
+        reported = outcome.fault == LoopFault.NONFINITE_STATE
     elif kind == "axis_qp_failure":
         reported = summary.axis_qp_failures > 0
     elif kind == "joint_qp_failure":
