@@ -69,7 +69,7 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
-from controller.errors import ConfigError, ControllerError
+from controller.errors import ConfigError, ControllerError, check
 
 SOLVERS = ("daqp", "qrqp", "qpoases", "osqp")
 NLP_SOLVERS = ("nlp-ipopt", "nlp-sqp")  # the same problem with the zones at exact kinematics (axis_nlp.py)
@@ -100,8 +100,7 @@ def retry_solvers(solver: str) -> tuple[tuple[str, dict[str, Any]], ...]:
 
 def qpsol_options(solver: str) -> dict[str, Any]:
     """CasADi qpsol options for `solver`: quiet, never raising on failure, tight tolerances."""
-    if solver not in SOLVERS:
-        raise ConfigError(f"solver={solver!r} is not supported; valid: {', '.join(SOLVERS)}")
+    check.choice("solver", solver, SOLVERS)
     opts: dict[str, Any] = {"error_on_fail": False}
     if solver == "daqp":
         # primal_tol 1e-10 made DAQP call degenerate states (several relaxed bounds plus the
@@ -133,23 +132,15 @@ class AxisQpConfig:
     hold_orientation: bool = True  # J_w dq = 0
 
     def __post_init__(self) -> None:
-        if self.solver not in SOLVERS + NLP_SOLVERS:
-            raise ConfigError(f"solver={self.solver!r} is not supported; valid: {', '.join(SOLVERS + NLP_SOLVERS)}")
+        check.choice("solver", self.solver, SOLVERS + NLP_SOLVERS)
         for name in ("step_m", "horizon_s", "mu", "reach_radius_m"):
-            value = getattr(self, name)
-            if not (value > 0.0 and math.isfinite(value)):
-                raise ConfigError(f"{name}={value} must be finite and > 0")
+            check.positive(name, getattr(self, name))
         for name in ("margin_rad", "column_radius_m"):
-            value = getattr(self, name)
-            if not (value >= 0.0 and math.isfinite(value)):
-                raise ConfigError(f"{name}={value} must be finite and >= 0")
-        if not math.isfinite(self.z_min_m):
-            raise ConfigError(f"z_min_m={self.z_min_m} must be finite")
-        if not 0.0 <= self.q5_min_rad < math.pi / 2:
-            raise ConfigError(f"q5_min_rad={self.q5_min_rad} must be in [0, pi/2)")
+            check.non_negative(name, getattr(self, name))
+        check.finite("z_min_m", self.z_min_m, "m")
+        check.in_range("q5_min_rad", self.q5_min_rad, 0.0, math.pi / 2, "rad", hi_open=True, note="(below pi/2)")
         for name in ("planar", "hold_orientation"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name}={getattr(self, name)!r} must be a bool")
+            check.flag(name, getattr(self, name))
 
 
 class AxisQpResult(NamedTuple):
@@ -170,13 +161,10 @@ def check_joint_limits(
     q_min_rad: np.ndarray, q_max_rad: np.ndarray, qd_max_rad_s: np.ndarray, margin_rad: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validated float copies of the (6,) joint limits; raise ConfigError if unusable."""
-    arrays = []
-    for name, value in (("q_min_rad", q_min_rad), ("q_max_rad", q_max_rad), ("qd_max_rad_s", qd_max_rad_s)):
-        array = np.array(value, dtype=float)
-        if array.shape != (_N_JOINTS,) or not np.all(np.isfinite(array)):
-            raise ConfigError(f"{name}={value!r} must be 6 finite numbers")
-        arrays.append(array)
-    q_min, q_max, qd_max = arrays
+    q_min, q_max, qd_max = (
+        np.array(check.vector(name, value, _N_JOINTS), dtype=float)
+        for name, value in (("q_min_rad", q_min_rad), ("q_max_rad", q_max_rad), ("qd_max_rad_s", qd_max_rad_s))
+    )
     if not np.all(q_max - q_min > 2.0 * margin_rad):
         raise ConfigError(
             f"joint ranges q_max_rad - q_min_rad = {q_max - q_min} must exceed 2 * margin_rad = {2 * margin_rad}"
@@ -198,8 +186,8 @@ class AxisQp:
         period_s: float,
     ) -> None:
         q_min, q_max, qd_max = check_joint_limits(q_min_rad, q_max_rad, qd_max_rad_s, cfg.margin_rad)
-        if not (period_s > 0.0 and cfg.horizon_s >= period_s):
-            raise ConfigError(f"period_s={period_s} must be > 0 and <= horizon_s={cfg.horizon_s}")
+        check.positive("period_s", period_s, "s")
+        check.less("period_s", period_s, "horizon_s", cfg.horizon_s, "s", strict=False)
         self.cfg = cfg
         self._names, function, *retry_functions = _build(
             cfg, q_min, q_max, qd_max, ((cfg.solver, qpsol_options(cfg.solver)), *retry_solvers(cfg.solver))

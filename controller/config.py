@@ -1,17 +1,15 @@
 """Controller configuration: frozen dataclasses validated on construction, strict TOML/dict loading.
 
-Every number is checked where it is defined; `from_dict` builds any dataclass of this project from a
-nested mapping (a parsed TOML file), rejecting unknown keys and wrong types with the offending key's
-path. `to_dict` is its inverse, so `from_dict(type(c), to_dict(c)) == c`.
+Every number is checked where it is defined, with the validation vocabulary of settings/ (`check`, raising
+ConfigError); `from_dict` builds any dataclass of this project from a nested mapping (a parsed TOML file),
+rejecting unknown keys and wrong types with the offending key's path. `to_dict` is its inverse, so
+`from_dict(type(c), to_dict(c)) == c`. Both live in settings/tables.py; they are re-exported here.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import tomllib
-import types
-import typing
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,9 +19,10 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 import tomli_w
 
+import settings
 from controller import plugins
 from controller.axis_qp import AxisQpConfig
-from controller.errors import ConfigError
+from controller.errors import ConfigError, check
 from controller.joint_refs import JointRefConfig
 from controller.robot_limits import joint_limits
 
@@ -36,32 +35,7 @@ SPEED_CAP_MAX_M_S = 1.0  # the largest speed cap the configuration accepts [m/s]
 _IAF_PRESETS = {"IAF-L": (10.0, 100.0), "IAF-M": (25.0, 250.0), "IAF-H": (40.0, 400.0)}  # (m [kg], d [N·s/m])
 
 
-# --- validation helpers ------------------------------------------------------------------------
-
-
-def check_finite(name: str, value: float) -> None:
-    if not math.isfinite(value):
-        raise ConfigError(f"{name}={value!r} must be a finite number")
-
-
-def check_positive(name: str, value: float, allow_inf: bool = False) -> None:
-    """value > 0 (and finite unless allow_inf)."""
-    if math.isnan(value) or not value > 0 or (value == math.inf and not allow_inf):
-        valid = "in (0, inf]" if allow_inf else "> 0 and finite"
-        raise ConfigError(f"{name}={value!r} must be {valid}")
-
-
-def check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ConfigError(f"{name}={value!r} is not valid; choose one of {', '.join(map(repr, choices))}")
-
-
-def check_less(name_lo: str, lo: float, name_hi: str, hi: float, strict: bool = True) -> None:
-    if not (lo < hi if strict else lo <= hi):
-        raise ConfigError(f"{name_lo}={lo!r} must be {'<' if strict else '<='} {name_hi}={hi!r}")
-
-
-# --- sections ----------------------------------------------------------------------------------
+# --- sections (checked with `check`: the validation vocabulary of settings/, raising ConfigError) ---
 
 
 @dataclass(frozen=True)
@@ -77,8 +51,8 @@ class ForceConfig:
 
     def __post_init__(self) -> None:
         for name in ("cutoff_hz", "deadband_N", "range_force_N", "range_torque_Nm", "stale_timeout_s"):
-            check_positive(name, getattr(self, name))
-        check_less("deadband_N", self.deadband_N, "range_force_N", self.range_force_N)
+            check.positive(name, getattr(self, name))
+        check.less("deadband_N", self.deadband_N, "range_force_N", self.range_force_N)
 
 
 @dataclass(frozen=True)
@@ -98,9 +72,9 @@ class AdmittanceConfig:
         if plugins.is_reference(self.law):
             object.__setattr__(self, "law", plugins.checked("law", self.law))  # absolute: workers start elsewhere
         else:
-            check_choice("law", self.law, BUILT_IN_LAWS)
+            check.choice("law", self.law, BUILT_IN_LAWS)
         for name in ("m_kg", "d_Ns_per_m", "m_z_kg", "d_z_Ns_per_m"):
-            check_positive(name, getattr(self, name))
+            check.positive(name, getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -123,8 +97,8 @@ class VafConfig:
     m_rate_max_kg_s: float = math.inf  # rate limit on m in ellipsoid mode; inf = off [kg/s]
 
     def __post_init__(self) -> None:
-        check_choice("axis", self.axis, ("goal", "min_curvature"))
-        check_choice("mass_mode", self.mass_mode, ("bandwidth", "ellipsoid"))
+        check.choice("axis", self.axis, ("goal", "min_curvature"))
+        check.choice("mass_mode", self.mass_mode, ("bandwidth", "ellipsoid"))
         for name in (
             "d_min_Ns_per_m",
             "d_max_Ns_per_m",
@@ -135,12 +109,12 @@ class VafConfig:
             "tau_s",
             "goal_radius_m",
         ):
-            check_positive(name, getattr(self, name))
-        check_positive("d_rate_max_Ns_per_m_s", self.d_rate_max_Ns_per_m_s, allow_inf=True)
-        check_positive("m_rate_max_kg_s", self.m_rate_max_kg_s, allow_inf=True)
-        check_less("d_min_Ns_per_m", self.d_min_Ns_per_m, "d_max_Ns_per_m", self.d_max_Ns_per_m)
-        check_less("d_max_Ns_per_m", self.d_max_Ns_per_m, "d_back_Ns_per_m", self.d_back_Ns_per_m, strict=False)
-        check_less("m_min_kg", self.m_min_kg, "m_max_kg", self.m_max_kg)
+            check.positive(name, getattr(self, name))
+        check.positive("d_rate_max_Ns_per_m_s", self.d_rate_max_Ns_per_m_s, allow_inf=True)
+        check.positive("m_rate_max_kg_s", self.m_rate_max_kg_s, allow_inf=True)
+        check.less("d_min_Ns_per_m", self.d_min_Ns_per_m, "d_max_Ns_per_m", self.d_max_Ns_per_m)
+        check.less("d_max_Ns_per_m", self.d_max_Ns_per_m, "d_back_Ns_per_m", self.d_back_Ns_per_m, strict=False)
+        check.less("m_min_kg", self.m_min_kg, "m_max_kg", self.m_max_kg)
 
 
 @dataclass(frozen=True)
@@ -176,26 +150,20 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         for name in ("speed_max_m_s", "force_limit_N", "force_release_N", "boundary_decel_m_s2", "cylinder_radius_m",
                      "reach_radius_m", "reach_decel_m_s2", "speed_approach_s", "joint_limit_tol_rad", "tracking_error_max_rad", "clock_max_gap_s", "hands_off_check_delay_s"):
-            check_positive(name, getattr(self, name))
-        if not self.speed_max_m_s <= SPEED_CAP_MAX_M_S:
-            raise ConfigError(f"speed_max_m_s={self.speed_max_m_s!r} must be in (0, {SPEED_CAP_MAX_M_S}] m/s")
+            check.positive(name, getattr(self, name))
+        check.in_range("speed_max_m_s", self.speed_max_m_s, 0, SPEED_CAP_MAX_M_S, "m/s", lo_open=True)
         if self.speed_max_m_s > SPEED_HAND_GUIDING_M_S:
             warnings.warn(
                 f"safety.speed_max_m_s={self.speed_max_m_s} is above {SPEED_HAND_GUIDING_M_S} m/s, the hand-guiding "
                 "speed this project assumes (ISO/TS 15066); check your risk assessment",
                 stacklevel=2,
             )
-        if not (math.isfinite(self.joint_speed_tol) and self.joint_speed_tol >= 1.0):
-            raise ConfigError(f"joint_speed_tol={self.joint_speed_tol!r} must be a finite number >= 1")
-        check_less("force_release_N", self.force_release_N, "force_limit_N", self.force_limit_N)
+        check.at_least("joint_speed_tol", self.joint_speed_tol, 1)
+        check.less("force_release_N", self.force_release_N, "force_limit_N", self.force_limit_N)
         for name, n in (("box_min_m", 3), ("box_max_m", 3), ("cylinder_center_xy_m", 2)):
-            value = getattr(self, name)
-            if len(value) != n:
-                raise ConfigError(f"{name}={value!r} must hold {n} numbers")
-            for i, x in enumerate(value):
-                check_finite(f"{name}[{i}]", x)
+            check.vector(name, getattr(self, name), n, "m")
         for i, (lo, hi) in enumerate(zip(self.box_min_m, self.box_max_m)):
-            check_less(f"box_min_m[{i}]", lo, f"box_max_m[{i}]", hi)
+            check.less(f"box_min_m[{i}]", lo, f"box_max_m[{i}]", hi)
 
 
 @dataclass(frozen=True)
@@ -211,20 +179,19 @@ class ControllerConfig:
     joint_refs: JointRefConfig = field(default_factory=JointRefConfig)
 
     def __post_init__(self) -> None:
-        check_positive("period_s", self.period_s)
+        check.positive("period_s", self.period_s)
         nyquist_hz = 0.5 / self.period_s
         if not self.force.cutoff_hz < nyquist_hz:
             raise ConfigError(
                 f"force.cutoff_hz={self.force.cutoff_hz!r} must be < the Nyquist frequency {nyquist_hz:g} Hz "
                 f"of period_s={self.period_s!r}"
             )
-        check_less("safety.force_limit_N", self.safety.force_limit_N, "force.range_force_N", self.force.range_force_N)
+        check.less("safety.force_limit_N", self.safety.force_limit_N, "force.range_force_N", self.force.range_force_N)
         qp_planar = getattr(self.qp, "planar", self.admittance.planar)
         if qp_planar != self.admittance.planar:
             raise ConfigError(f"qp.planar={qp_planar!r} must equal admittance.planar={self.admittance.planar!r}")
         for name, value in (("qp.horizon_s", self.qp.horizon_s), ("safety.clock_max_gap_s", self.safety.clock_max_gap_s)):
-            if not value >= self.period_s:
-                raise ConfigError(f"{name}={value!r} must be >= period_s={self.period_s!r} [s]")
+            check.greater(name, value, "period_s", self.period_s, "s", strict=False)
         self._check_joint_settings()
 
     def _check_joint_settings(self) -> None:
@@ -282,81 +249,9 @@ class ControllerConfig:
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
-    """Build the dataclass `cls` from a nested mapping; missing keys take their defaults.
-
-    Raises ConfigError for unknown keys (listing the valid ones), wrong types and invalid values,
-    naming the key's dotted path.
-    """
-    if not dataclasses.is_dataclass(cls):
-        raise TypeError(f"{cls!r} is not a dataclass")
-    label = where or cls.__name__
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{label}: expected a table of settings, got {data!r}")
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls) if f.init]
-    unknown = [k for k in data if k not in names]
-    if unknown:
-        raise ConfigError(
-            f"{label}: unknown key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(names)}"
-        )
-    kwargs = {k: _convert(hints[k], v, f"{where}.{k}" if where else k) for k, v in data.items()}
-    try:
-        return cls(**kwargs)
-    except ConfigError as exc:
-        raise ConfigError(f"{where}: {exc}" if where else str(exc)) from None
-    except (ValueError, TypeError) as exc:  # a section written by someone else may raise plain ValueError
-        raise ConfigError(f"{label}: {exc}") from None
+    """settings.from_dict raising ConfigError: the dataclass `cls` from a nested mapping, unknown keys and
+    wrong types refused with the key's dotted path (`where`: the path of `data`, "" at the top)."""
+    return settings.from_dict(cls, data, where, error=ConfigError)
 
 
-def _convert(tp: Any, value: Any, where: str) -> Any:
-    origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
-        return from_dict(tp, value, where)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}={value!r} must be true or false")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}={value!r} must be an integer")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where}={value!r} must be a number")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}={value!r} must be a string")
-        return value
-    if origin is Literal:
-        choices = typing.get_args(tp)
-        if value not in choices:
-            raise ConfigError(f"{where}={value!r} is not valid; choose one of {', '.join(map(repr, choices))}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{where}={value!r} must be a list")
-        args = typing.get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], x, f"{where}[{i}]") for i, x in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(f"{where}={value!r} must hold {len(args)} items")
-        return tuple(_convert(a, x, f"{where}[{i}]") for i, (a, x) in enumerate(zip(args, value)))
-    if origin in (typing.Union, types.UnionType):
-        raise TypeError(f"{where}: optional/union settings are not supported (TOML has no null)")
-    raise TypeError(f"{where}: unsupported setting type {tp!r}")
-
-
-def to_dict(obj: Any) -> dict[str, Any]:
-    """A dataclass as nested dicts of TOML-writable values (tuples become lists)."""
-    if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
-        raise TypeError(f"{obj!r} is not a dataclass instance")
-    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
-
-
-def _plain(value: Any) -> Any:
-    if dataclasses.is_dataclass(value):
-        return to_dict(value)
-    if isinstance(value, tuple | list):
-        return [_plain(x) for x in value]
-    return value
+to_dict = settings.to_dict  # a dataclass as nested dicts of TOML-writable values (tuples become lists)

@@ -1,4 +1,6 @@
-"""Exception base for the controller package."""
+"""Exception base for the controller package, and `check`: the validation vocabulary raising ConfigError."""
+
+from settings import Checks
 
 
 class ControllerError(Exception):
@@ -7,6 +9,9 @@ class ControllerError(Exception):
 
 class ConfigError(ControllerError, ValueError):
     """A configuration value is invalid."""
+
+
+check = Checks(ConfigError)  # check.positive(name, value), check.in_range(...), ... (settings/checks.py)
 
 
 class SensorError(ControllerError, ValueError):

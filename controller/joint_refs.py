@@ -47,7 +47,7 @@ import casadi as ca
 import numpy as np
 
 from controller.axis_qp import SOLVERS, check_joint_limits, qpsol_options
-from controller.errors import ConfigError, ControllerError
+from controller.errors import ConfigError, ControllerError, check
 
 _N_JOINTS = 6
 _V_MAX_M_S = 10.0  # larger requests are scaled down to this (the IRB140 cannot follow either)
@@ -69,16 +69,11 @@ class JointRefConfig:
     orientation_weight_m2: float = 100.0  # w: 1 rad/s of rotation costs like sqrt(w) m/s of position [m²]
 
     def __post_init__(self) -> None:
-        if self.solver not in SOLVERS:
-            raise ConfigError(f"solver={self.solver!r} is not supported; valid: {', '.join(SOLVERS)}")
+        check.choice("solver", self.solver, SOLVERS)
         for name in ("damping_m2", "brake_distance_rad", "accel_time_s", "orientation_weight_m2"):
-            value = getattr(self, name)
-            if not (value > 0.0 and math.isfinite(value)):
-                raise ConfigError(f"{name}={value} must be finite and > 0")
-        if not (self.margin_rad >= 0.0 and math.isfinite(self.margin_rad)):
-            raise ConfigError(f"margin_rad={self.margin_rad} must be finite and >= 0")
-        if not 0.0 < self.speed_scale <= 1.0:
-            raise ConfigError(f"speed_scale={self.speed_scale} must be in (0, 1]")
+            check.positive(name, getattr(self, name))
+        check.non_negative("margin_rad", self.margin_rad, "rad")
+        check.in_range("speed_scale", self.speed_scale, 0, 1, lo_open=True)
 
 
 class JointRefResult(NamedTuple):
@@ -103,8 +98,7 @@ class JointReferenceGenerator:
         period_s: float,
     ) -> None:
         self._q_min, self._q_max, qd_max = check_joint_limits(q_min_rad, q_max_rad, qd_max_rad_s, cfg.margin_rad)
-        if not (period_s > 0.0 and math.isfinite(period_s)):
-            raise ConfigError(f"period_s={period_s} must be finite and > 0")
+        check.positive("period_s", period_s, "s")
         # Braking at (s qd_max)²/(2b) must not need more than the acceleration limit qd_max/accel_time_s.
         b_min = float(np.max(cfg.speed_scale**2 * qd_max * cfg.accel_time_s / 2.0))
         if cfg.brake_distance_rad < b_min:

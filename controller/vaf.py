@@ -29,7 +29,7 @@ from controller.axis_nlp import AxisNlp
 from controller.axis_qp import AxisQp
 from controller.config import VafConfig
 from controller.ellipsoid import Axes, asymmetric_damping, ellipsoid_parameter, principal_axes
-from controller.errors import ConfigError
+from controller.errors import ConfigError, check
 from controller.kinematics import KinematicState
 from controller.min_curvature import Vec3, goal_axis, min_curvature_axis
 from controller.types import LawOutput
@@ -61,10 +61,9 @@ class ConstantLaw:
 
     def set_parameters(self, m_xy_kg: float, d_xy_Ns_per_m: float) -> None:
         """The horizontal mass [kg] and damping [N·s/m] of every following period (finite and > 0)."""
-        for name, value in (("m_xy_kg", m_xy_kg), ("d_xy_Ns_per_m", d_xy_Ns_per_m)):
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name}={value!r} must be a finite number > 0")
-        self._out = self._out._replace(m_xy_kg=float(m_xy_kg), d_xy_Ns_per_m=float(d_xy_Ns_per_m))
+        m = check.positive("m_xy_kg", m_xy_kg, "kg")
+        d = check.positive("d_xy_Ns_per_m", d_xy_Ns_per_m, "N·s/m")
+        self._out = self._out._replace(m_xy_kg=m, d_xy_Ns_per_m=d)
 
     @property
     def last(self) -> LawOutput:

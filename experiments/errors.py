@@ -1,4 +1,6 @@
-"""Exception base for the experiments package."""
+"""Exception base for the experiments package, and `check`: the validation vocabulary raising ExperimentConfigError."""
+
+from settings import Checks
 
 
 class ExperimentError(Exception):
@@ -7,6 +9,9 @@ class ExperimentError(Exception):
 
 class ExperimentConfigError(ExperimentError, ValueError):
     """A campaign setting, a command-line value or a configuration file is invalid."""
+
+
+check = Checks(ExperimentConfigError)  # check.positive(name, value), check.integer_in(...), ... (settings/checks.py)
 
 
 class ResumeError(ExperimentError):

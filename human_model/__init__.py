@@ -1,4 +1,4 @@
-"""Synthetic human operator for hand-guiding experiments (numpy only; no controller, sim or mujoco).
+"""Synthetic human operator for hand-guiding experiments (numpy and the stdlib-only settings/ vocabulary; no controller, sim or mujoco).
 
     from human_model import Operator, Population, Task
     volunteer = Population(n=10, seed=1).volunteers[0]

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from human_model.errors import HumanModelError
+from human_model.errors import HumanModelError, check
 
 
 class ParamSpec(NamedTuple):
@@ -179,17 +178,11 @@ class VolunteerParams:
 
     def __post_init__(self) -> None:
         for name, spec in PARAM_SPECS.items():
-            value = getattr(self, name)
-            is_number = isinstance(value, numbers.Real) and not isinstance(value, bool)
-            if not (is_number and math.isfinite(value) and spec.valid_lo <= value <= spec.valid_hi):
-                raise HumanModelError(f"{name}={value!r} must be in [{spec.valid_lo}, {spec.valid_hi}] {spec.unit}")
-            object.__setattr__(self, name, float(value))
+            value = check.in_range(name, getattr(self, name), spec.valid_lo, spec.valid_hi, spec.unit)
+            object.__setattr__(self, name, value)
         if not isinstance(self.volunteer_id, str):
             raise HumanModelError(f"volunteer_id={self.volunteer_id!r} must be a str")
-        if not self.peak_force_N > self.preferred_force_N:
-            raise HumanModelError(
-                f"peak_force_N={self.peak_force_N!r} must be > preferred_force_N={self.preferred_force_N!r}"
-            )
+        check.greater("peak_force_N", self.peak_force_N, "preferred_force_N", self.preferred_force_N)
 
     @property
     def stiff_arm_damping_Ns_per_m(self) -> float:

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from human_model.errors import HumanModelError
+from human_model.errors import HumanModelError, check
 from human_model.params import ARM_DAMPING_RATIO_RANGE_S, PARAM_SPECS, VolunteerParams
 
 MAX_VOLUNTEERS = 100_000
@@ -43,10 +43,8 @@ class Population:
     sample_volunteer = staticmethod(sample_volunteer)
 
     def __init__(self, n: int, seed: int) -> None:
-        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_VOLUNTEERS:
-            raise HumanModelError(f"n={n!r} must be an integer in [1, {MAX_VOLUNTEERS}]")
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise HumanModelError(f"seed={seed!r} must be an integer >= 0")
+        check.integer_in("n", n, 1, MAX_VOLUNTEERS)
+        check.integer_in("seed", seed, 0)
         self.n = n
         self.seed = seed
         self._volunteers = tuple(

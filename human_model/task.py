@@ -7,26 +7,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from human_model.errors import HumanModelError
+from human_model.errors import HumanModelError, check
 
 MODES = ("reach", "unknown_goal", "stiff_arm")
-
-
-def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise HumanModelError(f"{name}={value!r} must hold {n} finite numbers") from None
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise HumanModelError(f"{name}={value!r} must hold {n} finite numbers (shape ({n},))")
-    return tuple(float(x) for x in arr)
-
-
-def _check_range(name: str, value: object, lo: float, hi: float, unit: str) -> float:
-    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-    if not (ok and math.isfinite(value) and lo <= value <= hi):  # type: ignore[arg-type]
-        raise HumanModelError(f"{name}={value!r} must be in [{lo}, {hi}] {unit}")
-    return float(value)  # type: ignore[arg-type]
+_RANGES = (  # (field, lo, hi, unit): the valid range of each scalar setting
+    ("keepout_radius_m", 0.0, 2.0, "m"),
+    ("time_limit_s", 0.1, 3600.0, "s"),
+    ("workspace_radius_m", 0.05, 5.0, "m"),
+    ("stiff_arm_amplitude_m", 0.0, 0.3, "m"),
+    ("stiff_arm_freq_Hz", 0.05, 2.0, "Hz"),
+)
 
 
 @dataclass(frozen=True)
@@ -55,11 +45,10 @@ class Task:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "p_start_world", _finite_tuple("p_start_world", self.p_start_world, 3))
-        set_(self, "p_goal_world", _finite_tuple("p_goal_world", self.p_goal_world, 3))
-        set_(self, "keepout_center_xy", _finite_tuple("keepout_center_xy", self.keepout_center_xy, 2))
-        if self.mode not in MODES:
-            raise HumanModelError(f"mode={self.mode!r} is not valid; choose one of {', '.join(map(repr, MODES))}")
+        set_(self, "p_start_world", check.vector("p_start_world", self.p_start_world, 3, "m"))
+        set_(self, "p_goal_world", check.vector("p_goal_world", self.p_goal_world, 3, "m"))
+        set_(self, "keepout_center_xy", check.vector("keepout_center_xy", self.keepout_center_xy, 2, "m"))
+        check.choice("mode", self.mode, MODES)
         if not isinstance(self.goal_known, (bool, np.bool_)):
             raise HumanModelError(f"goal_known={self.goal_known!r} must be a bool")
         set_(self, "goal_known", bool(self.goal_known))
@@ -67,22 +56,14 @@ class Task:
             raise HumanModelError("mode='unknown_goal' needs goal_known=False")
         if self.mode == "reach" and not self.goal_known:
             raise HumanModelError("goal_known=False needs mode='unknown_goal'")
-        set_(self, "keepout_radius_m", _check_range("keepout_radius_m", self.keepout_radius_m, 0.0, 2.0, "m"))
-        set_(self, "time_limit_s", _check_range("time_limit_s", self.time_limit_s, 0.1, 3600.0, "s"))
-        set_(self, "workspace_radius_m",
-             _check_range("workspace_radius_m", self.workspace_radius_m, 0.05, 5.0, "m"))
-        set_(self, "stiff_arm_amplitude_m",
-             _check_range("stiff_arm_amplitude_m", self.stiff_arm_amplitude_m, 0.0, 0.3, "m"))
-        set_(self, "stiff_arm_freq_Hz", _check_range("stiff_arm_freq_Hz", self.stiff_arm_freq_Hz, 0.05, 2.0, "Hz"))
-        axis = _finite_tuple("stiff_arm_axis", self.stiff_arm_axis, 3)
+        for name, lo, hi, unit in _RANGES:
+            set_(self, name, check.in_range(name, getattr(self, name), lo, hi, unit))
+        axis = check.vector("stiff_arm_axis", self.stiff_arm_axis, 3)
         norm = math.sqrt(sum(a * a for a in axis))
         if norm < 1e-9:
             raise HumanModelError(f"stiff_arm_axis={self.stiff_arm_axis!r} must be a non-zero direction")
         set_(self, "stiff_arm_axis", tuple(a / norm for a in axis))
-        if self.workspace_radius_m <= self.keepout_radius_m:
-            raise HumanModelError(
-                f"workspace_radius_m={self.workspace_radius_m!r} must be > keepout_radius_m={self.keepout_radius_m!r}"
-            )
+        check.greater("workspace_radius_m", self.workspace_radius_m, "keepout_radius_m", self.keepout_radius_m)
         points = [("p_start_world", self.p_start_world)]
         if self.mode == "stiff_arm":
             a = self.stiff_arm_amplitude_m

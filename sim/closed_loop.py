@@ -29,7 +29,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from sim.errors import SimConfigError
+from sim.errors import check
 from sim.ft_sensor import FtSensor, FtSensorConfig
 from sim.plant import Plant, PlantState
 
@@ -64,11 +64,8 @@ class LoopLimits:
 
     def __post_init__(self) -> None:
         for name in ("max_sensor_force_N", "joint_limit_tol_rad", "timeout_margin_s"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise SimConfigError(f"limits.{name}={value!r} must be a finite number > 0")
-        if not (np.isfinite(self.hands_off_check_s) and 0.0 <= self.hands_off_check_s <= 5.0):
-            raise SimConfigError(f"limits.hands_off_check_s={self.hands_off_check_s!r} must be in [0, 5] s")
+            check.positive(f"limits.{name}", getattr(self, name))
+        check.in_range("limits.hands_off_check_s", self.hands_off_check_s, 0, 5, "s")
 
 
 class PeriodRecord(NamedTuple):

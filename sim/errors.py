@@ -1,4 +1,6 @@
-"""Exception base for the simulation package."""
+"""Exception base for the simulation package, and `check`: the validation vocabulary raising SimConfigError."""
+
+from settings import Checks
 
 
 class SimError(Exception):
@@ -7,6 +9,9 @@ class SimError(Exception):
 
 class SimConfigError(SimError, ValueError):
     """A simulation setting is invalid."""
+
+
+check = Checks(SimConfigError)  # check.positive(name, value), check.in_range(...), ... (settings/checks.py)
 
 
 class SimActionError(SimError, ValueError):

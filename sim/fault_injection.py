@@ -34,7 +34,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from sim.errors import SimConfigError, SimError
+from sim.errors import SimConfigError, SimError, check
 
 KINDS = (
     "nan",  # every wrench channel NaN
@@ -93,18 +93,13 @@ class FaultSpec:
     magnitude: float = 0.0  # kind-specific size (N, or s for clock_glitch); 0: the kind's default
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise SimConfigError(f"kind={self.kind!r} is not valid; choose one of {', '.join(KINDS)}")
-        if isinstance(self.start_s, bool) or not (math.isfinite(self.start_s) and self.start_s >= 0.0):
-            raise SimConfigError(f"start_s={self.start_s!r} must be a finite number >= 0 [s]")
-        if isinstance(self.duration_s, bool) or not (math.isfinite(self.duration_s) and self.duration_s >= 0.0):
-            raise SimConfigError(f"duration_s={self.duration_s!r} must be a finite number >= 0 [s] (0: the kind's default)")
+        check.choice("kind", self.kind, KINDS)
+        check.non_negative("start_s", self.start_s, "s")
+        check.non_negative("duration_s", self.duration_s, "s", note="(0: the kind's default)")
         hi = 2 if self.kind in _FORCE_CHANNEL_KINDS else 5
-        if isinstance(self.channel, bool) or not (isinstance(self.channel, int) and 0 <= self.channel <= hi):
-            what = "a force channel" if hi == 2 else "a wrench channel"
-            raise SimConfigError(f"channel={self.channel!r} must be an integer in [0, {hi}] ({what}) for kind {self.kind!r}")
-        if isinstance(self.magnitude, bool) or not math.isfinite(self.magnitude):
-            raise SimConfigError(f"magnitude={self.magnitude!r} must be a finite number")
+        what = "a force channel" if hi == 2 else "a wrench channel"
+        check.integer_in("channel", self.channel, 0, hi, note=f"({what}) for kind {self.kind!r}")
+        check.finite("magnitude", self.magnitude)
         if self.magnitude != 0.0 and math.isnan(KIND_DEFAULTS[self.kind].magnitude) and self.kind != "overrange":
             raise SimConfigError(f"magnitude={self.magnitude!r} has no meaning for kind {self.kind!r}; leave it 0")
 
@@ -149,8 +144,7 @@ class FaultInjector:
 
     def __init__(self, specs: tuple[FaultSpec, ...], period_s: float) -> None:
         check_fault_specs(specs)
-        if not (math.isfinite(period_s) and period_s > 0.0):
-            raise SimConfigError(f"period_s={period_s!r} must be a finite number > 0 [s]")
+        check.positive("period_s", period_s, "s")
         self._specs = specs
         self._period_s = period_s
         windows = tuple(_Window(i, s, *s.window(period_s)) for i, s in enumerate(specs))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim.errors import SimConfigError
+from sim.errors import check
 
 
 @dataclass(frozen=True)
@@ -30,13 +30,9 @@ class FtSensorConfig:
 
     def __post_init__(self) -> None:
         for name in ("rate_Hz", "force_resolution_N", "torque_resolution_Nm"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise SimConfigError(f"ft_sensor.{name}={value!r} must be a finite number > 0")
+            check.positive(f"ft_sensor.{name}", getattr(self, name))
         for name in ("force_noise_N", "torque_noise_Nm", "bias_force_N", "bias_torque_Nm"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise SimConfigError(f"ft_sensor.{name}={value!r} must be a finite number >= 0")
+            check.non_negative(f"ft_sensor.{name}", getattr(self, name))
 
 
 class FtSensor:

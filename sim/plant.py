@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 import models
-from sim.errors import SimConfigError
+from sim.errors import SimConfigError, check
 
 _DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 SCENE_PATH = models.scene_path()
@@ -29,17 +29,14 @@ class PlantConfig:
     delay_periods: int = 3  # reference -> servo dead time, 12 ms by default
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.physics_dt_s) and 0 < self.physics_dt_s <= 0.002):
-            raise SimConfigError(f"plant.physics_dt_s={self.physics_dt_s!r} must be in (0, 0.002] s")
-        if not (np.isfinite(self.period_s) and self.period_s > 0):
-            raise SimConfigError(f"plant.period_s={self.period_s!r} must be > 0")
+        check.in_range("plant.physics_dt_s", self.physics_dt_s, 0, 0.002, "s", lo_open=True)
+        check.positive("plant.period_s", self.period_s, "s")
         n = self.period_s / self.physics_dt_s
         if abs(n - round(n)) > 1e-9:
             raise SimConfigError(
                 f"plant.period_s={self.period_s} must be a whole multiple of physics_dt_s={self.physics_dt_s}"
             )
-        if not (isinstance(self.delay_periods, int) and 0 <= self.delay_periods <= 50):
-            raise SimConfigError(f"plant.delay_periods={self.delay_periods!r} must be an integer in [0, 50]")
+        check.integer_in("plant.delay_periods", self.delay_periods, 0, 50)
 
     @property
     def substeps(self) -> int:

@@ -88,7 +88,7 @@ def test_bad_input_and_injected_failures_fall_back():
 
 def test_configuration_lists_the_nlp_solvers():
     assert ControllerConfig.loads('[qp]\nsolver = "nlp-ipopt"').qp.solver == "nlp-ipopt"
-    with pytest.raises(ConfigError, match="nlp-ipopt, nlp-sqp"):
+    with pytest.raises(ConfigError, match="'nlp-ipopt', 'nlp-sqp'"):
         ControllerConfig.loads('[qp]\nsolver = "ipopt"')
 
 

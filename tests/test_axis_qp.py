@@ -250,7 +250,7 @@ def test_config_step_accepted_iff_positive_and_finite(step: float) -> None:
     if step > 0.0 and math.isfinite(step):
         assert AxisQpConfig(step_m=step).step_m == step
     else:
-        with pytest.raises(ConfigError, match=r"step_m=.* must be finite and > 0"):
+        with pytest.raises(ConfigError, match=r"step_m=.* must be a finite number > 0"):
             AxisQpConfig(step_m=step)
 
 

@@ -120,7 +120,7 @@ def test_config_round_trip_and_preset_overrides(tmp_path):
         ("[experiment]\ntime_limit_s = 0\n", r"time_limit_s=0.0 must be in \(0, 600\] s"),
         ("[metrics]\ngoal_radius_m = 0\n", r"metrics.goal_radius_m=0.0 must be a finite number > 0"),
         ("[sim.plant]\ndelay_periods = 99\n", r"delay_periods=99 must be an integer in \[0, 50\]"),
-        ("[controllers.IAF-L.admittance]\nd_Ns_per_m = -5\n", r"d_Ns_per_m=-5.0 must be > 0"),
+        ("[controllers.IAF-L.admittance]\nd_Ns_per_m = -5\n", r"d_Ns_per_m=-5.0 must be a finite number > 0"),
         ("[controllers.IAF-X]\n", r"\[controllers.IAF-X\] is not one of experiment.techniques"),
         ("[experiment]\ntechniques = ['VAF', 'IAF-Q']\n", r"'IAF-Q' have no preset"),
         ("[campain]\n", r"unknown section\(s\) 'campain'; valid: experiment, metrics, controllers, sim"),

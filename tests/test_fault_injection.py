@@ -243,7 +243,7 @@ def test_plant_divergence_makes_mujoco_flag_the_state_in_the_first_window_period
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"kind": "blackout"}, r"kind='blackout' is not valid; choose one of nan, nan_channel, dropout"),
+        ({"kind": "blackout"}, r"kind='blackout' is not valid; choose one of 'nan', 'nan_channel', 'dropout'"),
         ({"kind": "nan", "start_s": -1.0}, r"start_s=-1.0 must be a finite number >= 0 \[s\]"),
         ({"kind": "nan", "start_s": math.inf}, r"start_s=inf must be a finite number >= 0"),
         ({"kind": "stale", "duration_s": math.nan}, r"duration_s=nan must be a finite number >= 0"),

@@ -27,8 +27,6 @@ from experiments.faults.report import TrialEvents, count_faults, fault_table
 from experiments.stability.sweep import (
     PERIOD_S,
     QUICK,
-    THESIS_D_NS_PER_M,
-    THESIS_M_KG,
     Recommendation,
     StabilityConfig,
     StabilityRow,
@@ -38,6 +36,7 @@ from experiments.stability.sweep import (
     line_points,
     simulate_point,
 )
+from experiments.thesis import THESIS
 
 HELP = "sweep virtual mass/damping, arm stiffness and plant delay with a stiff-arm operator; recommend m_min, d_min"
 DEFAULT_OUT = Path("results/stability")
@@ -122,7 +121,7 @@ def write_json(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommendatio
     data = {
         "recommended": {"m_min_kg": rec.m_min_kg, "d_min_Ns_per_m": rec.d_min_Ns_per_m, "margin": rec.margin,
                         "delay_periods": rec.delay_periods, "mass_law": f"m = d / {cfg.bandwidth_rad_s:g} rad/s"},
-        "thesis": {"m_min_kg": THESIS_M_KG, "d_min_Ns_per_m": THESIS_D_NS_PER_M},
+        "thesis": {"m_min_kg": THESIS.stability.m_min_kg, "d_min_Ns_per_m": THESIS.stability.d_min_Ns_per_m},
         "per_delay": _per_delay(rec),
         "with_2hz_band": {"m_min_kg": rec_2hz.m_min_kg, "d_min_Ns_per_m": rec_2hz.d_min_Ns_per_m,
                           "per_delay": _per_delay(rec_2hz)},
@@ -151,7 +150,7 @@ def plot_map(cfg: StabilityConfig, rows: Sequence[StabilityRow], rec: Recommenda
                 else:
                     ax.scatter(m, d, marker="o", facecolors="none", edgecolors="tab:green", s=40)
         ax.plot(line_m, [m * cfg.bandwidth_rad_s for m in line_m], "k--", lw=0.8)
-        ax.scatter(THESIS_M_KG, THESIS_D_NS_PER_M, marker="*", color="tab:blue", s=160, zorder=3)
+        ax.scatter(THESIS.stability.m_min_kg, THESIS.stability.d_min_Ns_per_m, marker="*", color="tab:blue", s=160, zorder=3)
         if delay == rec.delay_periods and rec.m_min_kg is not None:
             ax.scatter(rec.m_min_kg, rec.d_min_Ns_per_m, marker="D", color="k", s=50, zorder=3)
         ax.set_xscale("log")
@@ -188,6 +187,7 @@ def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommend
     def fmt(x: float | None, unit: str) -> str:
         return "—" if x is None else f"{x:.3g} {unit}"
 
+    thesis_m_kg, thesis_d_Ns_per_m = THESIS.stability.m_min_kg, THESIS.stability.d_min_Ns_per_m
     lines = [
         "# Minima of the virtual mass and damping for stability",
         "",
@@ -198,10 +198,10 @@ def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommend
         "",
         f"Criterion: {criterion_text(cfg)}",
         "",
-        f"**Result: {headline(rec)}.** Thesis (real IRB140, one stiff-armed operator): m_min = {THESIS_M_KG:g} kg, "
-        f"d_min = {THESIS_D_NS_PER_M:g} N·s/m.",
+        f"**Result: {headline(rec)}.** Thesis (real IRB140, one stiff-armed operator): m_min = {thesis_m_kg:g} kg, "
+        f"d_min = {thesis_d_Ns_per_m:g} N·s/m.",
         "",
-        "| delay | critical point on m = d/" + f"{cfg.bandwidth_rad_s:g}" + " | critical d at m = 10 kg | thesis point (10 kg, 100 N·s/m) | unstable trials |",
+        "| delay | critical point on m = d/" + f"{cfg.bandwidth_rad_s:g}" + f" | critical d at m = {thesis_m_kg:g} kg | thesis point ({thesis_m_kg:g} kg, {thesis_d_Ns_per_m:g} N·s/m) | unstable trials |",
         "|---|---|---|---|---|",
     ]
     for p in rec.per_delay:
@@ -219,10 +219,10 @@ def render_summary(cfg: StabilityConfig, rec: Recommendation, rec_2hz: Recommend
         lines.append(f"At the nominal delay ({4 * rec.delay_periods} ms) no point of the mass line is stable.")
     else:
         at_least = " at least" if nominal.line_below_grid else ""
-        lines.append(f"At the nominal delay ({4 * rec.delay_periods} ms) the thesis's (10 kg, 100 N·s/m) lies{at_least} "
-                     f"{THESIS_D_NS_PER_M / nominal.line_critical[1]:.3g}x above the critical point of the mass line.")
+        lines.append(f"At the nominal delay ({4 * rec.delay_periods} ms) the thesis's ({thesis_m_kg:g} kg, {thesis_d_Ns_per_m:g} N·s/m) lies{at_least} "
+                     f"{thesis_d_Ns_per_m / nominal.line_critical[1]:.3g}x above the critical point of the mass line.")
     lines.append(
-        "The thesis's procedure (m fixed at 10 kg, d lowered until the robot oscillates) gives here a critical d of "
+        f"The thesis's procedure (m fixed at {thesis_m_kg:g} kg, d lowered until the robot oscillates) gives here a critical d of "
         + ", ".join(f"{fmt(p.thesis_m_critical_d_Ns_per_m, 'N·s/m')}{' or less' if p.thesis_m_below_grid else ''} "
                     f"at {4 * p.delay_periods} ms" for p in rec.per_delay) + "."
     )

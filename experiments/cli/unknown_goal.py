@@ -28,6 +28,7 @@ from experiments.sweeps.config import load_sweep_config
 from experiments.sweeps.executors import CONFIG_FILE, run_sweep
 from experiments.faults.report import TrialEvents, count_faults, fault_table
 from experiments.sweeps.table_io import format_value
+from experiments.thesis import THESIS
 from experiments.unknown_goal.experiment import (
     MAX_GOALS,
     MAX_VOLUNTEERS,
@@ -46,7 +47,6 @@ HELP = "experiment 2: VAF with goals the operator cannot see (and a control with
 DEFAULT_OUT = Path("results/unknown_goal")
 CSV_FILE, VOLUNTEERS_FILE, FIGURE_FILE, SUMMARY_FILE = (
     "unknown_goal.csv", "volunteers.csv", "unknown_goal_error.png", "summary.md")
-THESIS_MEAN_BOUND_M = {1: 0.10, 3: 0.04}  # thesis fig. 4.14: mean error below these at the first and third goal
 COLOURS = {"haptic": "tab:blue", "no_haptic": "tab:gray"}
 LABELS = {"haptic": "haptic steering", "no_haptic": "steering off (control)"}
 
@@ -117,7 +117,7 @@ def plot_errors(rows: Sequence[UnknownGoalRow], path: Path, technique: str = "VA
         for patch in bp["boxes"]:
             patch.set_facecolor(COLOURS[c])
             patch.set_alpha(0.45)
-    for g, bound in THESIS_MEAN_BOUND_M.items():
+    for g, bound, _ in THESIS.unknown_goal:
         if g in goals:
             ax.hlines(100 * bound, g - 0.45, g + 0.45, colors="tab:red", linestyles="--")
     ax.set_xticks(goals, [f"goal {g}" for g in goals])
@@ -159,9 +159,10 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
                             for c in cfg.conditions], "condition")]
     by = {(s.condition, s.goal_index): s for s in stats}
     lines += ["", "## Beside the thesis", "",
-              "Thesis (10 real volunteers): mean error already under 10 cm at the first goal, under 4 cm at the third, "
+              f"Thesis (10 real volunteers): mean error already under {100 * THESIS.unknown_goal.first.mean_error_below_m:g} cm "
+              f"at the first goal, under {100 * THESIS.unknown_goal.third.mean_error_below_m:g} cm at the third, "
               "with low spread; the thesis attributes the improvement from goal to goal to practice."]
-    for g, bound in THESIS_MEAN_BOUND_M.items():
+    for g, bound, _ in THESIS.unknown_goal:
         s = by.get(("haptic", g))
         if s is not None:
             verdict = "meets" if s.mean_m < bound else "does not meet"

@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from controller.config import PRESETS
-from experiments.errors import ExperimentConfigError
+from experiments.errors import ExperimentConfigError, check
 from experiments.sweeps.table_io import format_value
 from sim.fault_injection import KINDS, SOLVER_KINDS, FaultSpec
 from sim.fault_tally import AXIS_QP_FAILED, COLUMNS as SUMMARY_COLUMNS, JOINT_QP_FAILED, FaultSummary
@@ -66,14 +66,11 @@ class FaultCampaignConfig:
             raise ExperimentConfigError(f"techniques={self.techniques!r} must be a non-empty list of {', '.join(PRESETS)}")
         if not self.kinds or any(k not in KINDS for k in self.kinds):
             raise ExperimentConfigError(f"kinds={self.kinds!r} must be a non-empty list of {', '.join(KINDS)}")
-        if isinstance(self.volunteer, bool) or not isinstance(self.volunteer, int) or not 0 <= self.volunteer < 1000:
-            raise ExperimentConfigError(f"volunteer={self.volunteer!r} must be an integer in [0, 999]")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
-            raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
-        if not (math.isfinite(self.time_limit_s) and 0.0 < self.time_limit_s <= 600.0):
-            raise ExperimentConfigError(f"time_limit_s={self.time_limit_s!r} must be in (0, 600] s")
-        if not (math.isfinite(self.start_s) and 0.0 <= self.start_s < self.time_limit_s):
-            raise ExperimentConfigError(f"start_s={self.start_s!r} must be in [0, time_limit_s={self.time_limit_s}) s")
+        check.integer_in("volunteer", self.volunteer, 0, 999)
+        check.integer_in("seed", self.seed, 0, 2**63, hi_open=True)  # fits an int64 column
+        check.in_range("time_limit_s", self.time_limit_s, 0, 600, "s", lo_open=True)
+        check.non_negative("start_s", self.start_s, "s")
+        check.less("start_s", self.start_s, "time_limit_s", self.time_limit_s, "s")
 
 
 class FaultJob(NamedTuple):

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from experiments.errors import ExperimentConfigError
+from experiments.errors import check
 
 PROFILE_POINTS = 101  # samples of a per-trial series on normalised time t/T in [0, 1]
 
@@ -23,9 +23,7 @@ class MetricsConfig:
 
     def __post_init__(self) -> None:
         for name in ("onset_force_N", "goal_radius_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ExperimentConfigError(f"metrics.{name}={value!r} must be a finite number > 0")
+            check.positive(f"metrics.{name}", getattr(self, name))
 
 
 DEFINITIONS = """\

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from controller.plugins import checked
-from experiments.errors import ExperimentConfigError
+from experiments.errors import ExperimentConfigError, check
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M, P_GOAL_XY_M, P_START_WORLD_M
 
 TECHNIQUES = ("VAF", "IAF-L", "IAF-M", "IAF-H")
@@ -46,22 +46,15 @@ class KnownGoalConfig:
     def __post_init__(self) -> None:
         if self.operator:
             object.__setattr__(self, "operator", checked("operator", self.operator, ExperimentConfigError))
-        for name, hi in (("volunteers", MAX_VOLUNTEERS), ("reps", MAX_REPS)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
-                raise ExperimentConfigError(f"{name}={value!r} must be an integer in [1, {hi}]")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
-            raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
+        check.integer_in("volunteers", self.volunteers, 1, MAX_VOLUNTEERS)
+        check.integer_in("reps", self.reps, 1, MAX_REPS)
+        check.integer_in("seed", self.seed, 0, 2**63, hi_open=True)  # fits an int64 column
         if not self.techniques or len(set(self.techniques)) != len(self.techniques):
             raise ExperimentConfigError(f"techniques={self.techniques!r} must be a non-empty list without repeats")
         for name, n in (("p_start_world_m", 3), ("p_goal_xy_m", 2), ("keepout_center_xy_m", 2)):
-            value = getattr(self, name)
-            if len(value) != n or not all(math.isfinite(x) for x in value):
-                raise ExperimentConfigError(f"{name}={value!r} must hold {n} finite numbers [m]")
-        if not (math.isfinite(self.keepout_radius_m) and self.keepout_radius_m > 0):
-            raise ExperimentConfigError(f"keepout_radius_m={self.keepout_radius_m!r} must be a finite number > 0")
-        if not (math.isfinite(self.time_limit_s) and 0 < self.time_limit_s <= 600):
-            raise ExperimentConfigError(f"time_limit_s={self.time_limit_s!r} must be in (0, 600] s")
+            check.vector(name, getattr(self, name), n, "m")
+        check.positive("keepout_radius_m", self.keepout_radius_m, "m")
+        check.in_range("time_limit_s", self.time_limit_s, 0, 600, "s", lo_open=True)
         for name, xy in (("p_start_world_m", self.p_start_world_m[:2]), ("p_goal_xy_m", self.p_goal_xy_m)):
             if math.dist(xy, self.keepout_center_xy_m) <= self.keepout_radius_m:
                 raise ExperimentConfigError(

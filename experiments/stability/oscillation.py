@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import signal
 
-from experiments.errors import ExperimentConfigError
+from experiments.errors import ExperimentConfigError, check
 
 
 VOLUNTARY_BAND_HZ = 2.0  # voluntary arm motion lies below this (Dimeas & Aspragathos 2016) [Hz]
@@ -44,11 +44,8 @@ class OscillationThresholds:
 
     def __post_init__(self) -> None:
         for name in ("band_hz", "rms_min_N", "growth_min"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ExperimentConfigError(f"{name}={value!r} must be a finite number > 0")
-        if not 0 < self.share_min < 1:
-            raise ExperimentConfigError(f"share_min={self.share_min!r} must be in (0, 1)")
+            check.positive(name, getattr(self, name))
+        check.in_range("share_min", self.share_min, 0, 1, lo_open=True, hi_open=True)
 
 
 class OscillationIndex(NamedTuple):

@@ -42,12 +42,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from experiments import geometry
-from experiments.errors import ExperimentConfigError
+from experiments.errors import ExperimentConfigError, check
 from experiments.stability.oscillation import VOLUNTARY_BAND_HZ, OscillationIndex, OscillationThresholds, oscillation_index
+from experiments.thesis import THESIS
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import FaultSummary
 
-THESIS_M_KG, THESIS_D_NS_PER_M = 10.0, 100.0  # thesis sec. 4.2
 FULL_M_KG = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 40.0)
 FULL_D_NS_PER_M = (10.0, 15.0, 20.0, 30.0, 50.0, 70.0, 100.0, 150.0, 200.0, 300.0, 400.0)
 FULL_ARM_STIFFNESS_N_PER_M = (1000.0, 2000.0, 4000.0, 8000.0)
@@ -86,44 +86,33 @@ class StabilityConfig:
     thresholds: OscillationThresholds = field(default_factory=lambda: OscillationThresholds(band_hz=TASK_BAND_HZ))
 
     def __post_init__(self) -> None:
-        for name in ("m_kg", "d_Ns_per_m", "arm_stiffness_N_per_m"):
+        for name, unit in (("m_kg", "kg"), ("d_Ns_per_m", "N·s/m")):
+            for i, value in enumerate(getattr(self, name)):
+                check.positive(f"{name}[{i}]", value, unit)
+        for i, value in enumerate(self.arm_stiffness_N_per_m):
+            check.in_range(f"arm_stiffness_N_per_m[{i}]", value, 0, 10000, "N/m", lo_open=True)
+        for i, value in enumerate(self.delay_periods):
+            check.integer_in(f"delay_periods[{i}]", value, 0, 50)
+        for name in ("m_kg", "d_Ns_per_m", "arm_stiffness_N_per_m", "delay_periods"):  # the grid's axes
             values = getattr(self, name)
-            if not values or any(not (math.isfinite(v) and v > 0) for v in values):
-                raise ExperimentConfigError(f"{name}={values!r} must be a non-empty list of finite numbers > 0")
-            if list(values) != sorted(set(values)):
-                raise ExperimentConfigError(f"{name}={values!r} must be increasing, without repeats")
-        if max(self.arm_stiffness_N_per_m) > 10000.0:
-            raise ExperimentConfigError(f"arm_stiffness_N_per_m={self.arm_stiffness_N_per_m!r} must be <= 10000 N/m")
-        if not self.delay_periods or list(self.delay_periods) != sorted(set(self.delay_periods)) or any(
-            isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 50 for n in self.delay_periods
-        ):
-            raise ExperimentConfigError(
-                f"delay_periods={self.delay_periods!r} must be increasing integers in [0, 50], without repeats"
-            )
-        if not 0.0 <= self.arm_damping_ratio_s <= 0.1:
-            raise ExperimentConfigError(f"arm_damping_ratio_s={self.arm_damping_ratio_s!r} must be in [0, 0.1] s")
-        if not (math.isfinite(self.duration_s) and 2.0 <= self.duration_s <= 60.0):
-            raise ExperimentConfigError(f"duration_s={self.duration_s!r} must be in [2, 60] s")
+            if not values or list(values) != sorted(set(values)):
+                raise ExperimentConfigError(f"{name}={values!r} must be a non-empty list, increasing, without repeats")
+        check.in_range("arm_damping_ratio_s", self.arm_damping_ratio_s, 0, 0.1, "s")
+        check.in_range("duration_s", self.duration_s, 2, 60, "s")
         window_s = 3.0 / min(self.thresholds.band_hz, VOLUNTARY_BAND_HZ)  # three periods of the band edge
         if not (math.isfinite(self.settle_s) and 0.0 <= self.settle_s <= self.duration_s - window_s):
             raise ExperimentConfigError(
                 f"settle_s={self.settle_s!r} must be in [0, duration_s - {window_s:g}] s (duration_s={self.duration_s!r})"
             )
-        for name in ("bandwidth_rad_s", "stroke_freq_Hz"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ExperimentConfigError(f"{name}={value!r} must be a finite number > 0")
-        if not 0.0 < self.stroke_amplitude_m <= 0.3:
-            raise ExperimentConfigError(f"stroke_amplitude_m={self.stroke_amplitude_m!r} must be in (0, 0.3] m")
-        if not (math.isfinite(self.margin) and self.margin >= 1.0):
-            raise ExperimentConfigError(f"margin={self.margin!r} must be a finite number >= 1")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
-            raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
+        check.positive("bandwidth_rad_s", self.bandwidth_rad_s, "rad/s")
+        check.positive("stroke_freq_Hz", self.stroke_freq_Hz, "Hz")
+        check.in_range("stroke_amplitude_m", self.stroke_amplitude_m, 0, 0.3, "m", lo_open=True)
+        check.at_least("margin", self.margin, 1)
+        check.integer_in("seed", self.seed, 0, 2**63, hi_open=True)  # fits an int64 column
         from controller.config import ControllerConfig
 
         start = self.p_start_world_m
-        if len(start) != 3 or not all(math.isfinite(x) for x in start):
-            raise ExperimentConfigError(f"p_start_world_m={start!r} must hold 3 finite numbers [m]")
+        check.vector("p_start_world_m", start, 3, "m")
         geometry.check_safety_limits("p_start_world_m", list(start), start, ControllerConfig.preset("IAF-L").safety, "the IAF presets")
         geometry.check_grip_point("p_start_world_m", list(start), start)
         if len(line_points(self)) < 2:
@@ -336,7 +325,7 @@ def lowest_stable_run(points: Sequence[tuple[float, float]], stable: dict[tuple[
 def analyse(cfg: StabilityConfig, rows: Sequence[StabilityRow]) -> Recommendation:
     """The stable region per delay and the recommended minima at the nominal delay."""
     line = line_points(cfg)
-    column = [(THESIS_M_KG, d) for d in cfg.d_Ns_per_m] if THESIS_M_KG in cfg.m_kg else []
+    column = [(THESIS.stability.m_min_kg, d) for d in cfg.d_Ns_per_m] if THESIS.stability.m_min_kg in cfg.m_kg else []
     per_delay = []
     for n in cfg.delay_periods:
         stable = stable_points(rows, n)
@@ -349,7 +338,7 @@ def analyse(cfg: StabilityConfig, rows: Sequence[StabilityRow]) -> Recommendatio
                 i == 0,
                 None if j is None else column[j][1],
                 j == 0,
-                stable.get((THESIS_M_KG, THESIS_D_NS_PER_M)),
+                stable.get((THESIS.stability.m_min_kg, THESIS.stability.d_min_Ns_per_m)),
                 sum(not r.stable for r in rows if r.delay_periods == n),
             )
         )

@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from experiments import geometry
-from experiments.errors import ExperimentConfigError
+from experiments.errors import ExperimentConfigError, check
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import FaultSummary
@@ -60,35 +60,26 @@ class UnknownGoalConfig:
     technique: str = "VAF"  # the controller preset (the thesis ran the VAF only; an IAF is a control without guidance)
 
     def __post_init__(self) -> None:
-        for name, hi in (("volunteers", MAX_VOLUNTEERS), ("goals", MAX_GOALS)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
-                raise ExperimentConfigError(f"{name}={value!r} must be an integer in [1, {hi}]")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**63:
-            raise ExperimentConfigError(f"seed={self.seed!r} must be an integer in [0, 2**63)")
+        check.integer_in("volunteers", self.volunteers, 1, MAX_VOLUNTEERS)
+        check.integer_in("goals", self.goals, 1, MAX_GOALS)
+        check.integer_in("seed", self.seed, 0, 2**63, hi_open=True)  # fits an int64 column
         if not self.conditions or len(set(self.conditions)) != len(self.conditions) or not set(self.conditions) <= set(CONDITIONS):
             raise ExperimentConfigError(f"conditions={self.conditions!r} must be a non-empty subset of {CONDITIONS}")
         for name, n in (("p_start_world_m", 3), ("keepout_center_xy_m", 2)):
-            value = getattr(self, name)
-            if len(value) != n or not all(math.isfinite(x) for x in value):
-                raise ExperimentConfigError(f"{name}={value!r} must hold {n} finite numbers [m]")
-        for name in ("goal_radius_range_m", "goal_angle_deg", "goal_distance_range_m"):
-            lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ExperimentConfigError(f"{name}=({lo!r}, {hi!r}) must be two finite numbers, low < high")
+            check.vector(name, getattr(self, name), n, "m")
+        for name, unit in (("goal_radius_range_m", "m"), ("goal_angle_deg", "deg"), ("goal_distance_range_m", "m")):
+            lo, hi = check.vector(name, getattr(self, name), 2, unit)
+            check.less(f"{name}[0]", lo, f"{name}[1]", hi, unit)
         if not self.goal_radius_range_m[0] > self.keepout_radius_m >= 0:
             raise ExperimentConfigError(
                 f"goal_radius_range_m starts at {self.goal_radius_range_m[0]!r}: it must lie outside the keep-out "
                 f"radius {self.keepout_radius_m!r} m"
             )
-        if self.goal_distance_range_m[0] <= 0:
-            raise ExperimentConfigError(f"goal_distance_range_m={self.goal_distance_range_m!r} must start above 0 m")
-        if not (math.isfinite(self.time_limit_s) and 1.0 <= self.time_limit_s <= 600.0):
-            raise ExperimentConfigError(f"time_limit_s={self.time_limit_s!r} must be in [1, 600] s")
+        check.positive("goal_distance_range_m[0]", self.goal_distance_range_m[0], "m")
+        check.in_range("time_limit_s", self.time_limit_s, 1, 600, "s")
         from controller.config import PRESETS, ControllerConfig
 
-        if self.technique not in PRESETS:
-            raise ExperimentConfigError(f"technique={self.technique!r} is not valid; choose one of {', '.join(PRESETS)}")
+        check.choice("technique", self.technique, PRESETS)
         start = self.p_start_world_m
         geometry.check_safety_limits(
             "p_start_world_m", list(start), start, ControllerConfig.preset(self.technique).safety, f"the {self.technique} preset"
