@@ -2,8 +2,9 @@
 
 Statistics use the released trials only (the operator let go before the time limit); timeouts and faults
 are counted, and so are the trials with controller events (faults held, solver failures, speed-guard
-events: experiments/faults/report.py). A campaign without a released trial still gets its summary. The thesis's claims (EXPERIMENTS.md sec. 2) are checked one by one and the text that
-explains the differences is generated from the measured numbers.
+events: experiments/faults/report.py). A campaign without a released trial still gets its summary. The thesis's claims
+(EXPERIMENTS.md sec. 2) are the objects of experiments/known_goal/claims.py, checked one by one; the text that
+explains the differences is theirs, generated from the measured numbers.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from experiments.known_goal.claims import CLAIMS, TOLERANCES, Results, Status
 from experiments.known_goal.config import CampaignConfig
 from experiments.faults.report import FaultCounts, TrialEvents, count_faults, fault_table
 from experiments.known_goal.metrics import PROFILE_POINTS, definitions
@@ -143,93 +145,28 @@ def _longest_run(mask: np.ndarray) -> tuple[int, int]:
     return best
 
 
-class Claim(NamedTuple):
+class ClaimRow(NamedTuple):
+    """One judged thesis claim as summary.md shows it."""
+
     topic: str
     thesis: str
     measured: str
-    agrees: bool  # within the tolerances stated in summary.md
+    agrees: bool  # within the tolerances stated in summary.md (claims.TOLERANCES)
+    why: str  # the claim's explanation when it does not agree ("" when it agrees or has nothing to add)
 
 
-def _pct(ratio: float) -> str:
-    """A ratio as a signed percentage change: 1.05 -> '+5 %'."""
-    return f"{(ratio - 1.0) * 100:+.0f} %"
-
-
-def thesis_claims(by: dict[str, TechniqueSummary], shape: DampingShape | None) -> list[Claim]:
-    """The thesis's results (EXPERIMENTS.md sec. 2) against this campaign, where the techniques exist."""
-    claims: list[Claim] = []
-    if "VAF" not in by:
-        return claims
-
-    def med(t: str, f: str) -> float:
-        return by[t].stat(f).median
-
-    vaf = by["VAF"]
-    for other, thesis_ratio in (("IAF-L", 1.05), ("IAF-M", 0.70), ("IAF-H", 0.30)):
-        if other in by:
-            r = med("VAF", "completion_time_s") / med(other, "completion_time_s")
-            claims.append(
-                Claim(
-                    f"time VAF vs {other}",
-                    f"VAF/{other} ≈ {thesis_ratio:.2f} ({_pct(thesis_ratio)})",
-                    f"{r:.2f} ({_pct(r)})",
-                    bool(abs(r - thesis_ratio) <= 0.10),
-                )
-            )
-    if "IAF-L" in by:
-        a, b = vaf.stat("completion_time_s").iqr, by["IAF-L"].stat("completion_time_s").iqr
-        claims.append(Claim("time spread", "VAF's spread smaller than IAF-L's", f"IQR {a:.2f} s vs {b:.2f} s", bool(a < b)))
-    iaf = [t for t in ("IAF-L", "IAF-M", "IAF-H") if t in by]
-    for f, name in (("energy_abs_J", "absolute work"), ("energy_net_J", "net work")):
-        if iaf:
-            e = {t: med(t, f) for t in ("VAF", *iaf)}
-            ranked = sorted(e, key=e.__getitem__)
-            expected = [t for t in ("IAF-L", "VAF", "IAF-M", "IAF-H") if t in e]
-            claims.append(
-                Claim(
-                    f"energy ({name})",
-                    "IAF-L lowest, VAF slightly above, much below IAF-M and IAF-H",
-                    "order " + " < ".join(f"{t} {e[t]:.1f} J" for t in ranked),
-                    ranked == expected,
-                )
-            )
-    means_mm = {t: by[t].stat("position_error_m").mean * 1000 for t in by}
-    claims.append(
-        Claim(
-            "error level",
-            "mean < 10 mm for every technique",
-            ", ".join(f"{t} {v:.1f} mm" for t, v in means_mm.items()),
-            bool(all(v < 10.0 for v in means_mm.values())),
-        )
-    )
-    if "IAF-L" in by:
-        claims.append(
-            Claim("error VAF vs IAF-L", "VAF more precise than IAF-L", f"{means_mm['VAF']:.1f} vs {means_mm['IAF-L']:.1f} mm (mean)",
-                  bool(means_mm["VAF"] < means_mm["IAF-L"]))
-        )
-    if "IAF-M" in by:
-        r = means_mm["VAF"] / means_mm["IAF-M"]
-        claims.append(Claim("error VAF vs IAF-M", "about equal", f"VAF/IAF-M = {r:.2f}", bool(0.8 <= r <= 1.25)))
-    lengths = {t: med(t, "path_length_m") for t in by}
-    claims.append(
-        Claim("path VAF", "VAF shortest", ", ".join(f"{t} {v:.3f} m" for t, v in lengths.items()),
-              bool(min(lengths, key=lengths.__getitem__) == "VAF"))
-    )
-    if len(iaf) >= 2:
-        increasing = all(lengths[a] < lengths[b] for a, b in zip(iaf, iaf[1:]))
-        claims.append(
-            Claim("path IAF", "the higher the inertia the longer", ", ".join(f"{t} {lengths[t]:.3f} m" for t in iaf), increasing)
-        )
-    if shape is not None:
-        claims += [
-            Claim("damping settles at d_min", "after ≈ 30 % of t/T", f"at {shape.t_settle * 100:.0f} % of t/T",
-                  bool(abs(shape.t_settle - 0.30) <= 0.10)),
-            Claim("damping stays at d_min", "for ≈ 55 % of t/T", f"for {shape.settled_share * 100:.0f} % of t/T "
-                  f"({shape.share_at_min * 100:.0f} % in all)", bool(abs(shape.settled_share - 0.55) <= 0.10)),
-            Claim("damping while braking", "mean nearly reaches d_max at the goal",
-                  f"peak {shape.end_peak_fraction * 100:.0f} % of the way d_min -> d_max", bool(shape.end_peak_fraction >= 0.8)),
-        ]
-    return claims
+def thesis_claims(
+    by: dict[str, TechniqueSummary], shape: DampingShape | None, rows: Sequence[TrialRow] = (), cfg: CampaignConfig | None = None
+) -> list[ClaimRow]:
+    """The thesis's results (EXPERIMENTS.md sec. 2) against this campaign, for the claims that can be judged on it."""
+    results = Results(by, shape, rows, _constant_filters(cfg) if cfg is not None else {},
+                      {t: mean_force_along_path_N(rows, t) for t in by})
+    out = []
+    for claim in CLAIMS:
+        v = claim.check(results)
+        if v.status is not Status.UNJUDGED:
+            out.append(ClaimRow(v.claim, claim.statement, claim.measured_text(v), v.holds, "" if v.holds else claim.explain(v)))
+    return out
 
 
 # --- summary.md ----------------------------------------------------------------------------------
@@ -247,110 +184,17 @@ def mean_force_along_path_N(rows: Sequence[TrialRow], technique: str) -> float:
     return stats(vals).median
 
 
-def _constant_damping(cfg: CampaignConfig) -> dict[str, float]:
-    """Horizontal damping of each constant-parameter technique [N·s/m]."""
-    return {t: c.admittance.d_Ns_per_m for t, c in cfg.controllers if c.admittance.law == "constant"}
+def _constant_filters(cfg: CampaignConfig) -> dict[str, tuple[float, float]]:
+    """(m [kg], d [N·s/m]) of each constant-parameter technique."""
+    return {t: (c.admittance.m_kg, c.admittance.d_Ns_per_m) for t, c in cfg.controllers if c.admittance.law == "constant"}
 
 
-def _between_volunteer_share(rows: Sequence[TrialRow], technique: str, field: str) -> float:
-    """Share of the variance of `field` (released trials) explained by the volunteer; nan without repetitions."""
-    groups: dict[int, list[float]] = {}
-    for r in rows:
-        if r.technique == technique and r.end == "released":
-            groups.setdefault(r.volunteer, []).append(getattr(r, field))
-    values = np.array([v for g in groups.values() for v in g])
-    if len(groups) < 2 or len(values) <= len(groups) or values.var() == 0:
-        return math.nan
-    between = sum(len(g) * (np.mean(g) - values.mean()) ** 2 for g in groups.values()) / len(values)
-    return float(between / values.var())
-
-
-def _why(by: dict[str, TechniqueSummary], rows: Sequence[TrialRow], claims: Sequence[Claim], shape: DampingShape | None,
-         cfg: CampaignConfig) -> list[str]:
-    """Generated explanations of each disagreement, from the measured numbers and the configuration."""
-    d_levels = _constant_damping(cfg)
-    tau_s = {t: cfg.controller(t).admittance.m_kg / d for t, d in d_levels.items()}
-    failed = {c.topic for c in claims if not c.agrees}
-    force = {t: mean_force_along_path_N(rows, t) for t in by}
-    length = {t: by[t].stat("path_length_m").median for t in by}
-    time = {t: by[t].stat("completion_time_s").median for t in by}
-    out: list[str] = []
-    iaf = [t for t in ("IAF-L", "IAF-M", "IAF-H") if t in by and t in d_levels]
-    if any(t.startswith("time VAF") for t in failed) and len(iaf) >= 2:
-        lo, hi = iaf[0], iaf[-1]
-        g = force[hi] / force[lo]
-        implied = {"IAF-L": 1.0, "IAF-M": 1.05 / 0.70, "IAF-H": 1.05 / 0.30}  # time / time(IAF-L) from the thesis's ratios
-        ratios = ", ".join(f"{t}/{lo} {time[t] / time[lo]:.2f} (thesis {implied[t] / implied[lo]:.2f})" for t in iaf[1:])
-        out.append(
-            f"Completion time. Among the constant filters the time ratios are {ratios}. The damping grows "
-            f"{d_levels[hi] / d_levels[lo]:.1f}x from {lo} to {hi} while the synthetic operator's average force along the path "
-            f"(absolute work / path length) goes from {force[lo]:.1f} N to {force[hi]:.1f} N ({g:.2f}x): at cruise speed "
-            f"v ≈ f/d the operator {'slows down rather than pushing harder' if g < 1.5 else 'pushes harder against the higher damping'}, "
-            f"as the model's effort-limited pace prescribes (EXPERIMENTS.md §1.2)."
-        )
-    if "time spread" in failed and "IAF-L" in by:
-        share = {t: _between_volunteer_share(rows, t, "completion_time_s") for t in ("VAF", "IAF-L")}
-        out.append(
-            f"Time spread. IQR VAF {by['VAF'].stat('completion_time_s').iqr:.2f} s vs IAF-L "
-            f"{by['IAF-L'].stat('completion_time_s').iqr:.2f} s. "
-            + (f"The differences between volunteers explain {share['VAF'] * 100:.0f} % (VAF) and {share['IAF-L'] * 100:.0f} % "
-               f"(IAF-L) of the variance of the time: the spread comes mostly from the sampled operators (preferred force "
-               f"and speed), which the filter does not remove." if all(math.isfinite(v) for v in share.values()) else
-               "With one repetition per volunteer the spread cannot be split into between- and within-volunteer parts.")
-        )
-    if "time VAF vs IAF-L" in failed and shape is not None and "IAF-L" in by:
-        r = time["VAF"] / time["IAF-L"]
-        out.append(
-            f"VAF vs IAF-L time: VAF takes {_pct(r)} against IAF-L (thesis +5 %). VAF's mean damping averaged over t/T is "
-            f"{shape.mean_Ns_per_m:.0f} N·s/m (IAF-L: {d_levels.get('IAF-L', math.nan):.0f}) and it is at d_min for "
-            f"{shape.share_at_min * 100:.0f} % of t/T (thesis ≈ 55 %): the {'more' if r > 1.05 else 'less'} time the operator "
-            f"spends pushing off the easy axis, the {'slower' if r > 1.05 else 'faster'} the VAF is relative to IAF-L."
-        )
-    if any(t.startswith("energy") for t in failed) and iaf:
-        parts = ", ".join(f"{t} {force[t]:.1f} N x {length[t]:.2f} m" for t in ("VAF", *iaf) if t in by)
-        out.append(
-            f"Energy. The absolute work is about the average force along the path times the path length: {parts}. "
-            f"The thesis found energy rising steeply with damping; here it changes by "
-            f"{by[iaf[-1]].stat('energy_abs_J').median / by[iaf[0]].stat('energy_abs_J').median:.2f}x from {iaf[0]} to {iaf[-1]}, "
-            f"because the operator model keeps its force near a preferred level and trades speed instead. "
-            f"The thesis does not say how its energy was computed, so part of the difference may be the measure itself."
-        )
-    if "error level" in failed or "error VAF vs IAF-L" in failed or "error VAF vs IAF-M" in failed:
-        means = ", ".join(f"{t} {by[t].stat('position_error_m').mean * 1000:.1f} mm" for t in by)
-        out.append(
-            f"Positioning error (means: {means}). The final error is where the synthetic operator decides it is at rest "
-            f"within its perceived tolerance and lets go: its tolerance and goal-perception error are per-volunteer "
-            f"parameters (vol.* columns of trials.csv), so they, more than the filter, set this number."
-        )
-    if "path VAF" in failed and "IAF-L" in by:
-        out.append(
-            f"Path length. VAF's median path is {length['VAF'] / length['IAF-L'] * 100:.0f} % of IAF-L's. In the model the VAF "
-            f"can shorten the path only through the operator's haptic layer (steering toward the direction that feels "
-            f"easier, EXPERIMENTS.md §1.4); the planned route around the column is the same for every technique."
-        )
-    if "path IAF" in failed:
-        out.append(
-            "Path length with constant filters: the thesis explains its longer paths at higher inertia by the harder "
-            "turning of a heavier filter. But every constant filter here has the same time constant m/d ("
-            + ", ".join(f"{t} {tau_s[t]:.2f} s" for t in iaf)
-            + ", equal bandwidth), so a heavier filter changes direction in the same time, and at its lower speed over a "
-            "shorter distance; an operator who pushes along a planned route then gets about the same path ("
-            + ", ".join(f"{t} {length[t]:.3f} m" for t in iaf)
-            + "). The thesis's effect must come from how people pushed, which the model does not contain."
-        )
-    if shape is not None and failed & {"damping settles at d_min", "damping stays at d_min", "damping while braking"}:
-        out.append(
-            f"Damping profile. The mean VAF damping settles at d_min at {shape.t_settle * 100:.0f} % of t/T (thesis ≈ 30 %) "
-            f"and stays there for {shape.settled_share * 100:.0f} % of t/T (thesis ≈ 55 %; {shape.share_at_min * 100:.0f} % "
-            f"in all stretches), and peaks at {shape.end_peak_fraction * 100:.0f} % of the way to d_max while braking "
-            f"(thesis: nearly d_max). The damping is at d_min only while the operator's horizontal force lies along the "
-            f"easy axis v1 (c = 1); the mean over trials rises wherever some operators push across it, e.g. while going "
-            f"around the column, in the exploratory variations of the push direction, or while correcting near the goal."
-        )
+def _explanations(claims: Sequence[ClaimRow], by: dict[str, TechniqueSummary], rows: Sequence[TrialRow],
+                  d_levels: dict[str, float]) -> list[str]:
+    """The paragraphs of the claims that do not agree (each once, shared ones too), then the timeouts."""
+    out = list(dict.fromkeys(p for c in claims for p in c.why.splitlines() if p))
     out += _timeouts_text(by, rows, d_levels)
-    if not out:
-        out.append("Every checked claim agrees within the stated tolerances.")
-    return out
+    return out or ["Every checked claim agrees within the stated tolerances."]
 
 
 def _timeouts_text(by: dict[str, TechniqueSummary], rows: Sequence[TrialRow], d_levels: dict[str, float]) -> list[str]:
@@ -418,12 +262,12 @@ def render_summary(
     techniques = exp.techniques
     summaries = summarise(rows, techniques)
     by = {s.technique: s for s in summaries}
-    d_levels = _constant_damping(cfg)
+    d_levels = {t: d for t, (_, d) in _constant_filters(cfg).items()}
     shape = None
     if "VAF" in by and by["VAF"].n_released:
         vaf = cfg.controller("VAF").vaf
         shape = damping_shape(next(p for p in profiles if p.technique == "VAF"), vaf.d_min_Ns_per_m, vaf.d_max_Ns_per_m)
-    claims = thesis_claims(by, shape) if all(s.n_released for s in summaries) else []
+    claims = thesis_claims(by, shape, rows, cfg) if all(s.n_released for s in summaries) else []
 
     lines = [
         "# Known-goal campaign (thesis sec. 4.3): VAF vs IAF-L / IAF-M / IAF-H with synthetic operators",
@@ -472,16 +316,14 @@ def render_summary(
             "|---|---|---|---|",
             *(f"| {c.topic} | {c.thesis} | {c.measured} | {'yes' if c.agrees else 'no'} |" for c in claims),
             "",
-            "Tolerances for 'agrees': time ratios within ±0.10, damping times within ±10 % of t/T, error 'about equal' "
-            "within a factor 1.25, braking peak ≥ 80 % of the way to d_max; orderings must match exactly. Energy is "
-            "compared on both work measures because the thesis does not define its measure.",
+            TOLERANCES,
             "",
             "## Where and why they differ",
             "",
             "The operator model was built from physiological ranges and not tuned to the thesis (EXPERIMENTS.md §1); "
             "the statements below are generated from this campaign's numbers.",
             "",
-            *(f"- {text}" for text in _why(by, rows, claims, shape, cfg)),
+            *(f"- {text}" for text in _explanations(claims, by, rows, d_levels)),
         ]
     else:
         lines.append("Not compared: some technique has no released trial (see Outcomes).")
