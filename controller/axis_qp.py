@@ -62,7 +62,7 @@ and called through `Function.buffer()` on preallocated numpy arrays.
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from time import perf_counter_ns
 from typing import Any, NamedTuple
 
@@ -128,7 +128,8 @@ class AxisQpConfig:
     z_min_m: float = 0.10  # lowest grip height (floor / table) [m]
     reach_radius_m: float = 0.70  # grip distance from the shoulder (J2) [m]
     q5_min_rad: float = math.radians(10.0)  # wrist singularity keep-out |q5| >= q5_min [rad]
-    planar: bool = True  # v1 horizontal
+    # v1 horizontal; in a ControllerConfig it follows admittance.planar (one setting, not written to TOML)
+    planar: bool = field(default=True, metadata={"derived_from": "admittance.planar"})
     hold_orientation: bool = True  # J_w dq = 0
 
     def __post_init__(self) -> None:

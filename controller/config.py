@@ -12,7 +12,7 @@ import math
 import tomllib
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
@@ -187,9 +187,8 @@ class ControllerConfig:
                 f"of period_s={self.period_s!r}"
             )
         check.less("safety.force_limit_N", self.safety.force_limit_N, "force.range_force_N", self.force.range_force_N)
-        qp_planar = getattr(self.qp, "planar", self.admittance.planar)
-        if qp_planar != self.admittance.planar:
-            raise ConfigError(f"qp.planar={qp_planar!r} must equal admittance.planar={self.admittance.planar!r}")
+        if self.qp.planar != self.admittance.planar:  # the axis QP works in the law's plane: one setting
+            object.__setattr__(self, "qp", replace(self.qp, planar=self.admittance.planar))
         for name, value in (("qp.horizon_s", self.qp.horizon_s), ("safety.clock_max_gap_s", self.safety.clock_max_gap_s)):
             check.greater(name, value, "period_s", self.period_s, "s", strict=False)
         self._check_joint_settings()

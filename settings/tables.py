@@ -3,7 +3,9 @@
 `from_dict(cls, data, error=...)` builds the dataclass `cls` from a nested mapping: missing keys take their
 defaults; unknown keys (the valid ones listed), wrong types and the dataclasses' own checks raise `error`
 (the caller's exception class), naming the key's dotted path (`vaf.tau_s`, `safety.box_min_m[1]`).
-`to_dict` is its inverse: `from_dict(type(c), to_dict(c)) == c`.
+`to_dict` is its inverse: `from_dict(type(c), to_dict(c)) == c`. A field whose metadata names `derived_from`
+(another setting it always equals, e.g. the axis QP's `planar` = `admittance.planar`) is neither read nor
+written: a table that sets it is an error naming the setting it follows.
 
 Field types understood: bool, int, float (an int is read as a float; a bool is not a number), str,
 Literal[...], tuple[X, ...], tuple[X, Y, ...] and nested dataclasses.
@@ -32,7 +34,11 @@ def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "", *, error: 
     if not isinstance(data, Mapping):
         raise error(f"{label}: expected a table of settings, got {data!r}")
     hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    derived = {f.name: f.metadata["derived_from"] for f in dataclasses.fields(cls) if "derived_from" in f.metadata}
+    names = [f.name for f in dataclasses.fields(cls) if f.init and f.name not in derived]
+    for k in data:
+        if k in derived:
+            raise error(f"{label}: {k!r} is not a setting of its own here: it follows {derived[k]}")
     unknown = [k for k in data if k not in names]
     if unknown:
         raise error(f"{label}: unknown key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(names)}")
@@ -88,7 +94,7 @@ def to_dict(obj: Any) -> dict[str, Any]:
     """A dataclass as nested dicts of TOML-writable values (tuples become lists)."""
     if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         raise TypeError(f"{obj!r} is not a dataclass instance")
-    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init and "derived_from" not in f.metadata}
 
 
 def _plain(value: Any) -> Any:

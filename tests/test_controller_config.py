@@ -197,8 +197,7 @@ def test_integers_are_accepted_for_floats():
 def test_cross_section_checks():
     with pytest.raises(ConfigError, match=r"force.cutoff_hz=130.0 must be < the Nyquist frequency 125 Hz"):
         ControllerConfig(force=ForceConfig(cutoff_hz=130.0))
-    with pytest.raises(ConfigError, match=r"qp.planar=False must equal admittance.planar=True"):
-        ControllerConfig(qp=AxisQpConfig(planar=False))
+    assert ControllerConfig(qp=AxisQpConfig(planar=False)).qp.planar is True  # it follows admittance.planar
     with pytest.raises(ConfigError, match=r"safety.force_limit_N=250.0 must be < force.range_force_N=200.0"):
         ControllerConfig.from_dict({"force": {"range_force_N": 200.0}, "safety": {"force_limit_N": 250.0}})
 
@@ -214,3 +213,12 @@ def test_the_generic_helper_builds_the_other_sections_and_wraps_their_errors():
 def test_invalid_toml_is_a_config_error():
     with pytest.raises(ConfigError, match="invalid TOML"):
         ControllerConfig.loads("period_s = = 1")
+
+
+def test_planar_is_one_setting_the_axis_qp_follows():
+    spatial = ControllerConfig.loads("[admittance]\nplanar = false\n")
+    assert spatial.qp.planar is False and ControllerConfig().qp.planar is True
+    assert "planar" not in spatial.to_dict()["qp"]  # written once, under [admittance]
+    assert ControllerConfig.loads(spatial.dumps()) == spatial
+    with pytest.raises(ConfigError, match="'planar' is not a setting of its own here: it follows admittance.planar"):
+        ControllerConfig.loads("[qp]\nplanar = false\n")
