@@ -154,18 +154,29 @@ def test_one_and_two_workers_give_identical_files(tmp_path):
     assert (again.n_resumed, again.n_run) == (24, 0) and again.rows == two.rows
 
 
-def test_resume_drops_a_partial_last_line_and_orphan_series(tmp_path):
+def _cut(path: Path, lines: int, chars: int = 0) -> None:
+    """Keep the first `lines` lines of the file and `chars` characters of the next (a crash in the middle of it)."""
+    kept = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(kept[:lines]) + (kept[lines][:chars] if chars else ""))
+
+
+@pytest.mark.parametrize(
+    ("trials_kept", "series_kept", "n_resumed"),
+    [
+        ((11, 25), (1 + 3 * 11,), 10),  # a crash while writing the 11th row: its series are there, its row half
+        ((25,), (1 + 3 * 5 + 2,), 5),  # every row, but two of the 6th trial's three series: the 6th runs again
+    ],
+    ids=["partial-last-line-and-orphan-series", "a-row-without-all-its-series"],
+)
+def test_resume_keeps_only_complete_trials(tmp_path, trials_kept, series_kept, n_resumed):
     cfg = fake_config()
     ref, run_dir = tmp_path / "ref", tmp_path / "run"
     run_campaign(cfg, ref, trial_fn=fake_trial, progress=False)
     run_campaign(cfg, run_dir, trial_fn=fake_trial, progress=False)
-    # a crash after 10 trials, in the middle of writing the 11th: its series is there, its row half written
-    trials_lines = (run_dir / TRIALS_FILE).read_text().splitlines(keepends=True)
-    series_lines = (run_dir / SERIES_FILE).read_text().splitlines(keepends=True)
-    (run_dir / TRIALS_FILE).write_text("".join(trials_lines[:11]) + trials_lines[11][:25])
-    (run_dir / SERIES_FILE).write_text("".join(series_lines[: 1 + 3 * 11]))
+    _cut(run_dir / TRIALS_FILE, *trials_kept)
+    _cut(run_dir / SERIES_FILE, *series_kept)
     resumed = run_campaign(cfg, run_dir, workers=2, trial_fn=fake_trial, progress=False)
-    assert (resumed.n_resumed, resumed.n_run) == (10, 14)
+    assert (resumed.n_resumed, resumed.n_run) == (n_resumed, 24 - n_resumed)
     assert files(run_dir) == files(ref)
 
 

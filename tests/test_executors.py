@@ -53,6 +53,15 @@ def test_rows_round_trip_and_a_resumed_sweep_runs_only_missing_keys(tmp_path: Pa
     assert read_rows(path, Row) == list(again.rows)  # rewritten in job order
 
 
+def test_a_resume_leaves_out_rows_of_keys_no_longer_planned(tmp_path: Path):
+    path = tmp_path / "t.csv"
+    run_sweep([Job(x) for x in (1, 2, 3)], square, Row, path, "a = 1\n", progress=False)
+    CALLS.clear()
+    again = run_sweep([Job(x) for x in (3, 4)], square, Row, path, "a = 1\n", progress=False)
+    assert CALLS == [4] and (again.n_resumed, again.n_run) == (1, 1)
+    assert read_rows(path, Row) == list(again.rows) and [r.x for r in again.rows] == [3, 4]
+
+
 def test_a_folder_with_another_configuration_is_not_resumed(tmp_path: Path):
     path = tmp_path / "t.csv"
     run_sweep([Job(1)], square, Row, path, "a = 1\n", progress=False)

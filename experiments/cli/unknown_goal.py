@@ -25,7 +25,8 @@ from experiments.cli.arguments import add_execution_arguments, int_in
 from experiments.sweeps.executors import default_workers
 from experiments.sweeps.table_io import writable_dir
 from experiments.sweeps.config import load_sweep_config
-from experiments.sweeps.executors import CONFIG_FILE, run_sweep
+from experiments.sweeps.executors import run_sweep
+from experiments.sweeps.table import CONFIG_FILE
 from experiments.faults.report import TrialEvents, count_faults, fault_table
 from experiments.sweeps.table_io import format_value
 from experiments.thesis import THESIS

@@ -3,42 +3,42 @@
 The parent process is the only writer. For every finished trial it appends the trial's series to
 series.csv, then its row to trials.csv (flushed and fsynced): a row in trials.csv means the trial is
 complete. On start, the folder's files are read back, a partial last line or series without a row is
-dropped, and only the missing trials run. When every trial is done both files are rewritten in
+dropped, and only the missing trials run (both files are `sweeps.table.ResumableTable`s, series.csv
+the companion of trials.csv: `CampaignTables`). When every trial is done both files are rewritten in
 trial-list order, so the result does not depend on the worker count or on interruptions.
 """
 
 from __future__ import annotations
 
 import functools
-import os
 import time
-import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from tqdm import tqdm
 
-from experiments.known_goal.config import CampaignConfig, differences, missing_keys
-from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
-from experiments.sweeps.executors import MAX_WORKERS, executor, shown_keys
+from experiments.known_goal.config import CampaignConfig
+from experiments.errors import ExperimentConfigError, ResultsFormatError
+from experiments.sweeps.executors import MAX_WORKERS, executor
 from experiments.known_goal.trials import Trial, TrialKey, make_task, population_seed, trial_list
 from experiments.known_goal.metrics import compute_metrics, normalised_time_profile
-from experiments.sweeps.table_io import AppendOnlyCsv, read_text, same_nan, writable_dir
+from experiments.sweeps.config import flatten
+from experiments.sweeps.table import CONFIG_FILE, ResultsFolder, ResumableTable
+from experiments.sweeps.table_io import same_nan, writable_dir
 from experiments.known_goal.tables import (
-    SERIES_COLUMNS,
     SERIES_FILE,
+    SERIES_FORMAT,
     TRIALS_FILE,
+    TRIALS_FORMAT,
+    SeriesRow,
     TrialRow,
     TrialSeries,
     flatten_params,
-    read_series,
+    join_series,
     read_trials,
-    write_series,
-    write_trials,
 )
 
-CONFIG_FILE = "config.toml"
 RECORDINGS_DIR = "recordings"
 
 
@@ -133,90 +133,77 @@ def simulate_trial(job: TrialJob) -> TrialOutput:
 # --- the results folder --------------------------------------------------------------------------
 
 
+class CampaignFolder(ResultsFolder):
+    """A campaign's results folder: its config.toml read back as a CampaignConfig (defaults filled in), refusals in
+    the campaign's words."""
+
+    def __init__(self, cfg: CampaignConfig, out_dir: Path) -> None:
+        super().__init__(out_dir, cfg.dumps(), [TRIALS_FILE])
+        self.cfg = cfg
+
+    def resolve(self, data: dict[str, Any]) -> dict[str, Any]:
+        return flatten(CampaignConfig.from_dict(data).to_dict())
+
+    def requested(self) -> dict[str, Any]:
+        return flatten(self.cfg.to_dict())
+
+    def unreadable_message(self, exc: Exception) -> str:
+        return f"cannot resume into {self.folder}: its {CONFIG_FILE} is not usable ({exc})"
+
+    invalid_message = unreadable_message
+
+    def different_message(self, diffs: list[str]) -> str:
+        shown = "; ".join(diffs[:4]) + ("; ..." if len(diffs) > 4 else "")
+        return (f"{self.folder} holds a campaign with a different configuration (requested vs existing: {shown}); "
+                f"choose another --out, or resume it with --config {self.config_path}")
+
+    def orphan_message(self, table: str) -> str:
+        return f"{self.folder} has a {table} but no {CONFIG_FILE}: choose another --out"
+
+
 def prepare_dir(cfg: CampaignConfig, out_dir: Path) -> None:
     """Create out_dir with config.toml, or check that the one there matches `cfg` (for a resume)."""
-    path = out_dir / CONFIG_FILE
-    if path.exists():
-        existing = load_complete(path)
-        diffs = differences(cfg, existing)
-        if diffs:
-            shown = "; ".join(diffs[:4]) + ("; ..." if len(diffs) > 4 else "")
-            raise ResumeError(
-                f"{out_dir} holds a campaign with a different configuration (requested vs existing: {shown}); "
-                f"choose another --out, or resume it with --config {path}"
-            )
-        return
-    if (out_dir / TRIALS_FILE).exists():
-        raise ResumeError(f"{out_dir} has a {TRIALS_FILE} but no {CONFIG_FILE}: choose another --out")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(CONFIG_FILE + ".tmp")
-    tmp.write_text(cfg.dumps(), encoding="utf-8")
-    os.replace(tmp, path)
+    CampaignFolder(cfg, Path(out_dir)).prepare()
 
 
-def load_complete(path: Path) -> CampaignConfig:
-    """A results folder's own config.toml; ResumeError unless usable and complete (every key of the resolved
-    configuration written out: a truncated file would otherwise resume with defaults for what it lost)."""
-    out_dir = path.parent
-    try:
-        text = read_text(path)
-        data = tomllib.loads(text)
-        existing = CampaignConfig.from_dict(data)
-    except (ResultsFormatError, ExperimentConfigError, tomllib.TOMLDecodeError) as exc:
-        raise ResumeError(f"cannot resume into {out_dir}: its {CONFIG_FILE} is not usable ({exc})") from None
-    missing = missing_keys(data, existing)
-    if missing:
-        raise ResumeError(
-            f"cannot resume into {out_dir}: its {CONFIG_FILE} is incomplete, missing {len(missing)} key(s): "
-            f"{shown_keys(missing)}; choose another --out"
-        )
-    return existing
+class CampaignTables(NamedTuple):
+    """trials.csv, one row per trial, and its companion series.csv, three rows per trial, appended first."""
 
+    trials: ResumableTable[TrialRow]
+    series: ResumableTable[SeriesRow]
 
-def recover(out_dir: Path, trials: Sequence[Trial]) -> dict[TrialKey, TrialOutput]:
-    """The complete trials already in out_dir; rewrites its files to hold exactly those."""
-    table = read_trials(out_dir / TRIALS_FILE)
-    series = read_series(out_dir / SERIES_FILE)
-    planned = {t.key: t for t in trials}
-    done: dict[TrialKey, TrialOutput] = {}
-    for row in table.rows:
-        if row.key not in planned or row.seed != planned[row.key].seed:
-            raise ResultsFormatError(f"{out_dir / TRIALS_FILE}: trial {tuple(row.key)} is not part of this campaign")
-        if row.key in series:
-            done[row.key] = TrialOutput(row, series[row.key])
-    if done:  # each rewrite is atomic, and the series file always covers the trials file: safe to kill anywhere
-        outputs = [done[t.key] for t in trials if t.key in done]
-        write_series(out_dir / SERIES_FILE, [o.series for o in outputs])
-        write_trials(out_dir / TRIALS_FILE, [o.row for o in outputs])
-    else:
-        for name in (TRIALS_FILE, SERIES_FILE):
-            (out_dir / name).unlink(missing_ok=True)
-    return done
+    @classmethod
+    def of(cls, out_dir: Path) -> CampaignTables:
+        return cls(ResumableTable(out_dir / TRIALS_FILE, TRIALS_FORMAT),
+                   ResumableTable(out_dir / SERIES_FILE, SERIES_FORMAT))
 
+    def recover(self, trials: Sequence[Trial]) -> dict[TrialKey, TrialOutput]:
+        """The complete trials already there (a row and its three series); rewrites both files to hold just those."""
+        planned = {t.key: t for t in trials}
+        rows = read_trials(self.trials.path).rows
+        for row in rows:
+            if row.key not in planned or row.seed != planned[row.key].seed:
+                raise ResultsFormatError(f"{self.trials.path}: trial {tuple(row.key)} is not part of this campaign")
+        series = join_series(self.series.recover({row.key for row in rows}))
+        done = {row.key: TrialOutput(row, series[row.key]) for row in rows if row.key in series}
+        self.rewrite([done[t.key] for t in trials if t.key in done])
+        return done
 
-class _Writer:
-    """Appends finished trials: series first, then the row that marks the trial complete."""
+    def append(self, out: TrialOutput) -> None:
+        """A finished trial: its series first, then the row that marks it complete."""
+        for row in out.series.rows():
+            self.series.append(row)
+        self.trials.append(out.row)
 
-    def __init__(self, out_dir: Path) -> None:
-        self._out_dir = out_dir
-        self._series = AppendOnlyCsv(out_dir / SERIES_FILE, SERIES_COLUMNS)
-        self._trials: AppendOnlyCsv | None = None
-
-    def add(self, out: TrialOutput) -> None:
-        for cells in out.series.rows():
-            self._series.append(cells)
-        if self._trials is None:
-            path = self._out_dir / TRIALS_FILE
-            existing = read_trials(path).header if path.exists() else out.row.columns()
-            if tuple(existing) != out.row.columns():
-                raise ResultsFormatError(f"{path}: its columns differ from this campaign's ({out.row.columns()})")
-            self._trials = AppendOnlyCsv(path, out.row.columns())
-        self._trials.append(out.row.cells())
+    def rewrite(self, outputs: Sequence[TrialOutput]) -> None:
+        """Both files holding exactly these trials, in this order. Each rewrite is atomic, and series.csv always
+        covers trials.csv: safe to kill anywhere."""
+        self.series.rewrite([row for out in outputs for row in out.series.rows()])
+        self.trials.rewrite([out.row for out in outputs])
 
     def close(self) -> None:
-        self._series.close()
-        if self._trials is not None:
-            self._trials.close()
+        self.series.close()
+        self.trials.close()
 
 
 # --- the runner ----------------------------------------------------------------------------------
@@ -245,7 +232,8 @@ def run_campaign(
     writable_dir(out_dir)
     prepare_dir(cfg, out_dir)
     trials = trial_list(cfg.experiment)
-    done = recover(out_dir, trials)
+    tables = CampaignTables.of(out_dir)
+    done = tables.recover(trials)
     pending = [t for t in trials if t.key not in done]
     record_dir = ""
     if record_every_k:
@@ -253,12 +241,11 @@ def run_campaign(
         record_dir = str(out_dir / RECORDINGS_DIR)
     jobs = [TrialJob(t, cfg, record_dir, record_every_k or 5) for t in pending]
     n_resumed = len(done)
-    writer = _Writer(out_dir)
     bar = tqdm(total=len(trials), initial=n_resumed, desc="trials", unit="trial", disable=not progress, dynamic_ncols=True)
 
     def finished(out: TrialOutput) -> None:
         out = out._replace(row=same_nan(out.row))  # a worker's NaN is another object: rows must compare equal
-        writer.add(out)
+        tables.append(out)
         done[out.row.key] = out
         bar.update(1)
 
@@ -266,11 +253,10 @@ def run_campaign(
         executor(backend, address)(trial_fn, jobs, workers, finished)
     finally:
         bar.close()
-        writer.close()
+        tables.close()
     outputs = [done[t.key] for t in trials]
     if pending:  # put the files in trial-list order
-        write_series(out_dir / SERIES_FILE, [o.series for o in outputs])
-        write_trials(out_dir / TRIALS_FILE, [o.row for o in outputs])
+        tables.rewrite(outputs)
     return CampaignRun(
         out_dir,
         tuple(o.row for o in outputs),

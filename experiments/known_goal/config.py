@@ -203,10 +203,6 @@ def missing_keys(data: Mapping[str, Any], cfg: CampaignConfig) -> list[str]:
     return sorted(flatten(cfg.to_dict()).keys() - flatten(data).keys())
 
 
-def differences(a: CampaignConfig, b: CampaignConfig) -> list[str]:
-    """Dotted keys whose values differ between two configurations, with both values."""
-    fa, fb = flatten(a.to_dict()), flatten(b.to_dict())
-    return [f"{k}: {fa.get(k, '<absent>')!r} vs {fb.get(k, '<absent>')!r}" for k in sorted(fa.keys() | fb.keys()) if fa.get(k) != fb.get(k)]
 
 
 

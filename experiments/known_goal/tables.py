@@ -1,6 +1,8 @@
-"""The campaign's files: trials.csv and series.csv (append-only, crash-safe), damping_profile.csv.
+"""The campaign's files: trials.csv and series.csv (resumable tables, crash-safe), damping_profile.csv.
 
-How cells and rows are written and read back (exactly, durably, atomically): experiments/sweeps/table_io.py.
+How cells are written and read back exactly: experiments/sweeps/table_io.py; how rows are appended durably,
+recovered after a crash and rewritten atomically: experiments/sweeps/table.py (`ResumableTable`, with
+TRIALS_FORMAT and SERIES_FORMAT below).
 """
 
 from __future__ import annotations
@@ -16,14 +18,8 @@ from experiments.known_goal.trials import TrialKey
 from experiments.known_goal.metrics import PROFILE_POINTS
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import NO_FAULTS, FaultSummary
-from experiments.sweeps.table_io import (
-    fault_summary_from,
-    format_value,
-    parse_bool,
-    parse_float,
-    read_csv_rows,
-    write_rows_atomic,
-)
+from experiments.sweeps.table import ResumableTable
+from experiments.sweeps.table_io import fault_summary_from, format_value, parse_bool, parse_float, write_rows_atomic
 
 TRIALS_FILE = "trials.csv"
 SERIES_FILE = "series.csv"
@@ -112,10 +108,18 @@ class TrialSeries(NamedTuple):
     d_xy_Ns_per_m: np.ndarray  # (PROFILE_POINTS,)
     path_xy_m: np.ndarray  # (PROFILE_POINTS, 2)
 
-    def rows(self) -> list[list[str]]:
-        head = [str(self.key.volunteer), self.key.technique, str(self.key.rep)]
+    def rows(self) -> list[SeriesRow]:
+        """Its three lines of series.csv."""
         data = (self.d_xy_Ns_per_m, self.path_xy_m[:, 0], self.path_xy_m[:, 1])
-        return [head + [name] + [format_value(float(x)) for x in values] for name, values in zip(SERIES_NAMES, data)]
+        return [SeriesRow(self.key, name, values) for name, values in zip(SERIES_NAMES, data)]
+
+
+class SeriesRow(NamedTuple):
+    """One line of series.csv: one of a trial's series (SERIES_NAMES), keyed by the trial."""
+
+    trial: TrialKey
+    series: str
+    values: np.ndarray  # (PROFILE_POINTS,)
 
 
 class DampingProfile(NamedTuple):
@@ -152,20 +156,35 @@ def flatten_params(params: Mapping[str, Any], prefix: str = VOLUNTEER_PREFIX) ->
     return tuple(out)
 
 
-# --- append-only files ---------------------------------------------------------------------------
-
-
-
-
-
-
-
-
-
-
-
-
 # --- trials.csv ----------------------------------------------------------------------------------
+
+
+class TrialsFormat:
+    """The rows of trials.csv (a RowFormat): TRIAL_COLUMNS, then the volunteer model's parameters (the rows bring
+    them)."""
+
+    header = None
+
+    def columns(self, row: TrialRow) -> tuple[str, ...]:
+        return row.columns()
+
+    def check_header(self, header: list[str]) -> None:
+        if tuple(header[: len(TRIAL_COLUMNS)]) != TRIAL_COLUMNS:
+            raise ValueError(f"header does not start with {', '.join(TRIAL_COLUMNS)}")
+
+    def parse(self, header: tuple[str, ...], cells: list[str]) -> TrialRow:
+        if len(cells) != len(header):
+            raise ValueError(f"row {cells!r} has {len(cells)} cells, the header {len(header)}")
+        return TrialRow.from_cells(header, cells)
+
+    def cells(self, row: TrialRow) -> list[str]:
+        return row.cells()
+
+    def key(self, row: TrialRow) -> TrialKey:
+        return row.key
+
+
+TRIALS_FORMAT = TrialsFormat()
 
 
 class TrialsTable(NamedTuple):
@@ -175,64 +194,60 @@ class TrialsTable(NamedTuple):
 
 def read_trials(path: Path) -> TrialsTable:
     """trials.csv (missing file: empty). Raises ResultsFormatError on duplicates or malformed rows."""
-    if not path.exists():
-        return TrialsTable(TRIAL_COLUMNS, ())
-    records = read_csv_rows(path)
-    if not records:
-        return TrialsTable(TRIAL_COLUMNS, ())
-    header = tuple(records[0])
-    if header[: len(TRIAL_COLUMNS)] != TRIAL_COLUMNS:
-        raise ResultsFormatError(f"{path}: header does not start with {', '.join(TRIAL_COLUMNS)}")
-    rows = []
-    for cells in records[1:]:
-        if len(cells) != len(header):
-            raise ResultsFormatError(f"{path}: row {cells!r} has {len(cells)} cells, the header {len(header)}")
-        try:
-            rows.append(TrialRow.from_cells(header, cells))
-        except ResultsFormatError as exc:
-            raise ResultsFormatError(f"{path}: {exc}") from None
+    table = ResumableTable(path, TRIALS_FORMAT)
+    rows = tuple(table.read())
     keys = [r.key for r in rows]
     if len(set(keys)) != len(keys):
         twice = next(k for k in keys if keys.count(k) > 1)
         raise ResultsFormatError(f"{path}: trial {tuple(twice)} appears twice")
-    return TrialsTable(header, tuple(rows))
-
-
-def write_trials(path: Path, rows: Sequence[TrialRow]) -> None:
-    """Replace trials.csv with these rows (atomically)."""
-    if not rows:
-        raise ValueError("no rows to write")
-    write_rows_atomic(path, [rows[0].columns(), *(r.cells() for r in rows)])
+    return TrialsTable(table.header or TRIAL_COLUMNS, rows)
 
 
 # --- series.csv ----------------------------------------------------------------------------------
 
 
-def read_series(path: Path) -> dict[TrialKey, TrialSeries]:
-    """series.csv as complete trials (a trial whose three rows are not all there is left out)."""
-    if not path.exists():
-        return {}
-    records = read_csv_rows(path)
-    if records and tuple(records[0]) != SERIES_COLUMNS:
-        raise ResultsFormatError(f"{path}: unexpected header {records[0]!r}; expected {list(SERIES_COLUMNS)}")
-    parts: dict[TrialKey, dict[str, np.ndarray]] = {}
-    for cells in records[1:]:
+class SeriesFormat:
+    """The rows of series.csv (a RowFormat): three per trial (SERIES_NAMES), keyed by the trial."""
+
+    header = SERIES_COLUMNS
+
+    def columns(self, row: SeriesRow) -> tuple[str, ...]:
+        return SERIES_COLUMNS
+
+    def check_header(self, header: list[str]) -> None:
+        if tuple(header) != SERIES_COLUMNS:
+            raise ValueError(f"unexpected header {header!r}; expected {list(SERIES_COLUMNS)}")
+
+    def parse(self, header: tuple[str, ...], cells: list[str]) -> SeriesRow:
         if len(cells) != len(SERIES_COLUMNS) or cells[3] not in SERIES_NAMES:
-            raise ResultsFormatError(f"{path}: malformed row starting {cells[:4]!r}")
+            raise ValueError(f"malformed row starting {cells[:4]!r}")
         try:
             key = TrialKey(int(cells[0]), cells[1], int(cells[2]))
-            parts.setdefault(key, {})[cells[3]] = np.array([float(x) for x in cells[4:]])
+            return SeriesRow(key, cells[3], np.array([float(x) for x in cells[4:]]))
         except ValueError as exc:
-            raise ResultsFormatError(f"{path}: malformed row starting {cells[:4]!r}: {exc}") from None
+            raise ValueError(f"malformed row starting {cells[:4]!r}: {exc}") from None
+
+    def cells(self, row: SeriesRow) -> list[str]:
+        return [str(row.trial.volunteer), row.trial.technique, str(row.trial.rep), row.series,
+                *(format_value(float(x)) for x in row.values)]
+
+    def key(self, row: SeriesRow) -> TrialKey:
+        return row.trial
+
+
+SERIES_FORMAT = SeriesFormat()
+
+
+def join_series(rows: Iterable[SeriesRow]) -> dict[TrialKey, TrialSeries]:
+    """The series of complete trials (a trial whose three rows are not all there is left out)."""
+    parts: dict[TrialKey, dict[str, np.ndarray]] = {}
+    for row in rows:
+        parts.setdefault(row.trial, {})[row.series] = row.values
     return {
         key: TrialSeries(key, p["d_xy_Ns_per_m"], np.column_stack([p["x_m"], p["y_m"]]))
         for key, p in parts.items()
         if len(p) == len(SERIES_NAMES)
     }
-
-
-def write_series(path: Path, series: Iterable[TrialSeries]) -> None:
-    write_rows_atomic(path, [SERIES_COLUMNS, *(row for s in series for row in s.rows())])
 
 
 # --- damping_profile.csv -------------------------------------------------------------------------

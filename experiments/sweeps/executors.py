@@ -11,20 +11,16 @@ as a Ray task (one CPU each) on a local cluster of `workers` CPUs (`address=None
 same results for the same seeds.
 
 `run_sweep` runs a keyed list of jobs on either backend and appends each finished row to a CSV file at
-once (`table_io.AppendOnlyCsv`: whole, fsynced rows); rerun with the same configuration, it runs only the keys missing from
-the file, and at the end rewrites the file in job order.
+once (`table.ResumableTable`: whole, fsynced rows); rerun with the same configuration (`table.ResultsFolder`), it
+runs only the keys missing from the file, and at the end rewrites the file in job order.
 """
 
 from __future__ import annotations
 
-import csv
 import functools
-import io
 import multiprocessing
 import os
 import signal
-import tomllib
-import typing
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from collections.abc import Callable, Hashable, Iterator, Sequence
 from pathlib import Path
@@ -32,20 +28,11 @@ from typing import Any, NamedTuple, Protocol, TypeVar
 
 from tqdm import tqdm
 
-from experiments.errors import ExperimentConfigError, ResultsFormatError, ResumeError
-from experiments.sweeps.table_io import (
-    AppendOnlyCsv,
-    format_value,
-    parse_bool,
-    parse_float,
-    read_csv_rows,
-    read_text,
-    same_nan,
-    write_text_atomic,
-)
+from experiments.errors import ExperimentConfigError
+from experiments.sweeps.table import FieldRows, ResultsFolder, ResumableTable
+from experiments.sweeps.table_io import same_nan
 
 BACKENDS = ("local", "ray")
-CONFIG_FILE = "config.toml"  # a results folder's configuration, for every sweep and the campaign
 MAX_WORKERS = 64
 REPO_ROOT = Path(__file__).resolve().parent.parent
 # Shipped to a remote cluster's workers with the code (Ray also honours .gitignore).
@@ -200,27 +187,18 @@ def run_sweep(
     """
     run = executor(backend, address)
     csv_path = Path(csv_path)
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    config_path = csv_path.parent / CONFIG_FILE
-    if config_path.exists():
-        check_same_config(config_path, config_text, csv_path.name)
-    if csv_path.exists() and not config_path.exists():
-        raise ResumeError(f"{csv_path} exists without its {config_path.name}: choose another --out")
-    write_text_atomic(config_path, config_text)
-
+    ResultsFolder(csv_path.parent, config_text, [csv_path.name]).prepare()
+    table = ResumableTable(csv_path, FieldRows(row_type))
     keys = [job.key for job in jobs]
-    planned = set(keys)
-    done = {row.key: row for row in read_rows(csv_path, row_type) if row.key in planned}
+    done = {row.key: row for row in table.recover(set(keys))}
     pending = [job for job in jobs if job.key not in done]
     n_resumed = len(done)
-    header = _fields(row_type)
-    _write_rows(csv_path, header, [done[k] for k in keys if k in done])
-    table = AppendOnlyCsv(csv_path, header)
+    table.rewrite([done[k] for k in keys if k in done])
     bar = tqdm(total=len(jobs), initial=n_resumed, unit="trial", disable=not progress, dynamic_ncols=True)
 
     def finished(row: K) -> None:
         row = same_nan(row)  # a worker's NaN is another object: rows must compare equal
-        table.append([format_value(v) for v in row])
+        table.append(row)
         done[row.key] = row
         bar.update(1)
 
@@ -230,74 +208,10 @@ def run_sweep(
         bar.close()
         table.close()
     rows = tuple(done[k] for k in keys)
-    _write_rows(csv_path, header, rows)
+    table.rewrite(rows)
     return SweepRun(rows, n_resumed, len(pending))
 
 
 def read_rows(csv_path: Path, row_type: type[K]) -> list[K]:
     """The whole rows of a sweep table (a partial last line, from a crash, is dropped)."""
-    if not csv_path.exists():
-        return []
-    records = read_csv_rows(csv_path)
-    if not records:
-        return []
-    header = _fields(row_type)
-    if tuple(records[0]) != header:
-        raise ResultsFormatError(f"{csv_path}: header {records[0]} is not {list(header)}")
-    hints = typing.get_type_hints(row_type)
-    parsers = [_PARSERS[hints[name]] for name in header]
-    try:
-        return [row_type(*(p(c) for p, c in zip(parsers, cells))) for cells in records[1:]]
-    except (ValueError, TypeError) as exc:
-        raise ResultsFormatError(f"{csv_path}: malformed row: {exc}") from None
-
-
-def _fields(row_type: type) -> tuple[str, ...]:
-    return tuple(row_type._fields)  # a NamedTuple's field names, in order
-
-
-
-
-_PARSERS: dict[Any, Callable[[str], Any]] = {int: int, float: parse_float, bool: parse_bool, str: str}
-
-
-def check_same_config(config_path: Path, config_text: str, table: str) -> None:
-    """ResumeError unless the sweep's existing config.toml is complete and equals `config_text`."""
-    try:
-        existing = read_text(config_path)
-    except ResultsFormatError as exc:
-        raise ResumeError(f"cannot resume into {config_path.parent}: {exc}") from None
-    if existing == config_text:
-        return
-    from experiments.sweeps.config import flatten
-
-    requested = flatten(tomllib.loads(config_text))
-    try:
-        found = flatten(tomllib.loads(existing))
-    except tomllib.TOMLDecodeError as exc:
-        raise ResumeError(f"cannot resume into {config_path.parent}: its {config_path.name} is not valid TOML ({exc}); "
-                          "choose another --out") from None
-    missing = sorted(requested.keys() - found.keys())
-    if missing:
-        raise ResumeError(f"cannot resume into {config_path.parent}: its {config_path.name} is incomplete, missing "
-                          f"{len(missing)} key(s): {shown_keys(missing)}; choose another --out")
-    diffs = [f"{k}: {requested.get(k, '<absent>')!r} vs {found.get(k, '<absent>')!r}"
-             for k in sorted(requested.keys() | found.keys()) if requested.get(k) != found.get(k)]
-    if diffs:  # else the same settings, only written differently
-        raise ResumeError(f"{config_path.parent} holds a {table} of a different configuration ({config_path.name}: "
-                          f"requested vs existing: {shown_keys(diffs, 4, '; ')}); choose another --out")
-
-
-def shown_keys(keys: Sequence[str], n: int = 10, sep: str = ", ") -> str:
-    """The first n items joined, with how many more there are."""
-    return sep.join(keys[:n]) + (f"{sep}... ({len(keys) - n} more)" if len(keys) > n else "")
-
-
-def _write_rows(csv_path: Path, header: tuple[str, ...], rows: Sequence[Any]) -> None:
-    buf = io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows([format_value(v) for v in row] for row in rows)
-    write_text_atomic(csv_path, buf.getvalue())
-
-
+    return ResumableTable(Path(csv_path), FieldRows(row_type)).read()

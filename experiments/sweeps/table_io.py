@@ -11,6 +11,7 @@ A file that is not UTF-8 text or not CSV is a ResultsFormatError naming the file
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import math
@@ -85,10 +86,14 @@ def csv_line(cells: Iterable[str]) -> str:
     return buf.getvalue()
 
 
-def read_text(path: Path) -> str:
-    """A results file's text; ResultsFormatError naming the file if it is not UTF-8 text (e.g. binary garbage)."""
+def read_text(path: Path, torn_end: bool = False) -> str:
+    """A results file's text; ResultsFormatError naming the file if it is not UTF-8 text (e.g. binary garbage).
+
+    torn_end: the file may end in a partial line (a table after a crash), so an incomplete UTF-8 character at its
+    very end is left out rather than refused."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = codecs.getincrementaldecoder("utf-8")().decode(path.read_bytes(), final=not torn_end)
+        text = text.replace("\r\n", "\n").replace("\r", "\n")  # universal newlines, as reading in text mode
     except UnicodeDecodeError as exc:
         raise ResultsFormatError(
             f"{path}: not a results file written by this code (not UTF-8 text: byte {exc.object[exc.start]:#04x} "
@@ -103,36 +108,14 @@ def read_text(path: Path) -> str:
 
 
 def read_csv_rows(path: Path) -> list[list[str]]:
-    """All complete rows of a CSV file written by `AppendOnlyCsv` (a partial last line is dropped)."""
-    text = read_text(path)
+    """All complete rows of a CSV file written by `table.ResumableTable` (a partial last line is dropped)."""
+    text = read_text(path, torn_end=True)
     if not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     try:
         return list(csv.reader(io.StringIO(text)))
     except csv.Error as exc:
         raise ResultsFormatError(f"{path}: not a CSV file written by this code ({exc})") from None
-
-
-class AppendOnlyCsv:
-    """A CSV file that only grows by whole, durable rows. One writer (the campaign's parent process)."""
-
-    def __init__(self, path: Path, header: Sequence[str]) -> None:
-        self.path = path
-        self.header = tuple(header)
-        new = not path.exists() or path.stat().st_size == 0
-        self._file = open(path, "a", encoding="utf-8", newline="")
-        if new:
-            self.append(self.header)
-
-    def append(self, cells: Sequence[str]) -> None:
-        if len(cells) != len(self.header):
-            raise ResultsFormatError(f"{self.path.name}: a row of {len(cells)} cells under {len(self.header)} columns")
-        self._file.write(csv_line(cells))
-        self._file.flush()
-        os.fsync(self._file.fileno())
-
-    def close(self) -> None:
-        self._file.close()
 
 
 def write_rows_atomic(path: Path, rows: Iterable[Sequence[str]]) -> None:
