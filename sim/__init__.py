@@ -42,16 +42,11 @@ _EXPORTS = {
 __all__ = sorted([*_EXPORTS, "MANUAL_GUIDANCE_ENV_ID", "MANUAL_GUIDANCE_MAX_EPISODE_STEPS"])
 
 
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'sim' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+def __getattr__(name: str) -> Any:  # PEP 562: a public name is imported on first use, then kept
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'sim' has no attribute {name!r}")
+    globals()[name] = getattr(importlib.import_module(_EXPORTS[name]), name)
+    return globals()[name]
 
 
 MANUAL_GUIDANCE_ENV_ID = "vaf/ManualGuidance-v0"
