@@ -372,3 +372,37 @@ def test_a_bad_sweep_config_file_names_the_key(run_cli, tmp_path, capsys, comman
     assert_one_line_error(code, err, command, str(own), "no_such_key")
     code, _, err = run_cli([command, "--config", str(tmp_path / "absent.toml"), "--out", str(tmp_path / "o"), "--quiet"])
     assert_one_line_error(code, err, command, "does not exist")
+
+
+@pytest.mark.slow
+def test_a_second_ctrl_c_stops_a_campaign_at_once_and_it_resumes(tmp_path):
+    """The first SIGINT lets the running trials finish; a second one must not leave the process hanging on its
+    pool (it did: the pool's manager thread blocked the interpreter's exit)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "c"
+    cmd = [str(Path(sys.executable).parent / "vaf"), "campaign", "--volunteers", "2", "--reps", "2", "--workers", "2",
+           "--out", str(out), "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (
+        (out / TRIALS_FILE).exists() and len((out / TRIALS_FILE).read_text().splitlines()) >= 2
+    ):
+        time.sleep(0.2)  # until a trial is saved: the pool is running
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    try:
+        _, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("the campaign hung after a second Ctrl-C")
+    assert proc.returncode == 130 and time.monotonic() - t0 < 10, err
+    assert "finished trials are saved" in err
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert len((out / TRIALS_FILE).read_text().splitlines()) == 1 + 2 * 4 * 2

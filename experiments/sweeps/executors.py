@@ -103,8 +103,18 @@ def _run_pool(
             if failed:
                 failed[0].result()  # a failed trial raises here; the finished ones are already saved
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        try:
+            pool.shutdown(wait=True, cancel_futures=True)  # Ctrl-C: the running trials finish and are saved
+        except KeyboardInterrupt:  # a second Ctrl-C: stop now (left alone, the pool's manager thread hangs the exit)
+            _terminate(pool)
+            raise
 
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Kill a pool's workers and let it go without waiting (Python 3.14 has terminate_workers; 3.11 has not)."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def run_on_ray(
