@@ -16,6 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from experiments import paired_stats
 from experiments.known_goal.claims import CLAIMS, TOLERANCES, Results, Status
 from experiments.known_goal.config import CampaignConfig
 from experiments.faults.report import FaultCounts, TrialEvents, count_faults, fault_table
@@ -253,6 +254,37 @@ def _number(x: float) -> str:
     return f"{x:.3g}" if math.isfinite(x) else "–"
 
 
+def paired_statistics(rows: Sequence[TrialRow], techniques: Sequence[str], reference: str = "VAF") -> list[str]:
+    """The section on paired tests between techniques, volunteers as the unit (experiments/paired_stats.py)."""
+    if reference not in techniques or len(techniques) < 2:
+        return []
+    others = [t for t in techniques if t != reference]
+    lines = [
+        "## Paired statistics (volunteers as the unit)",
+        "",
+        "Each volunteer's released repetitions of a technique are averaged; Friedman's test across the techniques, "
+        f"then {reference} against each other technique: Wilcoxon signed-rank p (Holm-corrected over the "
+        f"{len(others)} comparisons of a metric), the matched-pairs rank-biserial r ({reference} − other), and the "
+        f"ratio of the medians {reference} / other with its 95 % bootstrap interval (volunteers resampled, "
+        f"{paired_stats.BOOTSTRAP_RESAMPLES} resamples). An interval on one side of 1 supports a difference; one "
+        "that spans 1 is inconclusive.",
+        "",
+        "| metric | Friedman χ² (p), n | " + " | ".join(f"{reference} / {o}: ratio [95 % CI], p_Holm, r" for o in others) + " |",
+        "|---|---|" + "---|" * len(others),
+    ]
+    for field, label, _, _ in METRICS:
+        means = paired_stats.volunteer_means(rows, field, techniques)
+        fr = paired_stats.friedman(means, field)
+        fr_cell = f"{fr.statistic:.1f} ({fr.p:.2g}), {fr.n_volunteers}" if fr else "n/a"
+        found = {c.other: c for c in paired_stats.compare(means, field, reference, others)}
+        cells = [
+            f"{c.ratio:.2f} [{c.ratio_ci[0]:.2f}, {c.ratio_ci[1]:.2f}], {c.p_holm:.2g}, {c.effect_r:+.2f} (n {c.n_volunteers})"
+            if (c := found.get(o)) else "n/a" for o in others
+        ]
+        lines.append(f"| {label} | {fr_cell} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
 def render_summary(
     cfg: CampaignConfig,
     rows: Sequence[TrialRow],
@@ -297,6 +329,7 @@ def render_summary(
         + " | ".join(_number(mean_force_along_path_N(rows, t)) for t in techniques) + " |",
         "",
         *_ratio_table(by),
+        *paired_statistics(rows, techniques),
         "## Damping against normalised time (figs. 4.10-4.11: figures/damping.png, figures/damping_end.png)",
         "",
         "Constant filters: " + ", ".join(f"{t} d = {d:g} N·s/m" for t, d in d_levels.items()) + ".",
