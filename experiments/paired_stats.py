@@ -119,9 +119,41 @@ def compare(
     return [r._replace(p_holm=q) for r, q in zip(rows, holm(p_raw))]
 
 
-def side_of(interval: tuple[float, float], boundary: float) -> str:
+class PairedDifference(NamedTuple):
+    n: int  # pairs
+    mean_difference: float  # mean of a - b
+    mean_ci: tuple[float, float]  # 95 % bootstrap interval of the mean difference (pairs resampled)
+    p: float  # Wilcoxon signed-rank, two-sided
+    effect_r: float  # matched-pairs rank-biserial correlation of a - b
+
+
+def paired_difference(a: Sequence[float], b: Sequence[float], seed: int = 0) -> PairedDifference:
+    """a - b over pairs (e.g. one volunteer and goal under two conditions): mean, bootstrap interval, Wilcoxon."""
+    from scipy import stats
+
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.shape != y.shape or x.size < 2:
+        raise ValueError(f"paired_difference needs two equal-length samples of >= 2 pairs, got {x.size} and {y.size}")
+    d = x - y
+    p = 1.0 if not np.any(d) else float(stats.wilcoxon(x, y, zero_method="zsplit").pvalue)
+    return PairedDifference(d.size, float(d.mean()), interval(d, np.mean, seed), p, rank_biserial(d))
+
+
+def interval(x: Sequence[float], statistic: Any = np.mean, seed: int = 0) -> tuple[float, float]:
+    """95 % percentile bootstrap interval of statistic(x) (`BOOTSTRAP_RESAMPLES` resamples, fixed seed)."""
+    values = np.asarray(x, dtype=float)
+    if values.size == 0:
+        return (math.nan, math.nan)
+    idx = np.random.default_rng(seed).integers(0, values.size, size=(BOOTSTRAP_RESAMPLES, values.size))
+    boot = statistic(values[idx], axis=1)
+    alpha = (1.0 - CONFIDENCE) / 2.0
+    lo, hi = np.quantile(boot, [alpha, 1.0 - alpha])
+    return (float(lo), float(hi))
+
+
+def side_of(ci: tuple[float, float], boundary: float) -> str:
     """'below' / 'above' when the whole interval lies on one side of `boundary`, else 'inconclusive'."""
-    lo, hi = interval
+    lo, hi = ci
     if hi < boundary:
         return "below"
     if lo > boundary:

@@ -98,3 +98,22 @@ def test_the_ratio_interval_holds_the_point_estimate(values, k):
     b = a * k
     res = ps.compare(_means(a, b), "t", "VAF", ["IAF-L"])[0]
     assert res.ratio_ci[0] - 1e-9 <= res.ratio <= res.ratio_ci[1] + 1e-9
+
+
+def test_paired_difference_of_a_constant_shift_is_exact():
+    a = np.arange(10.0)
+    d = ps.paired_difference(a - 3.0, a)
+    assert d.n == 10 and d.mean_difference == pytest.approx(-3.0) and d.mean_ci == pytest.approx((-3.0, -3.0))
+    assert d.p == pytest.approx(2.0 / 2**10) and d.effect_r == -1.0 and ps.side_of(d.mean_ci, 0.0) == "below"
+    with pytest.raises(ValueError, match="equal-length"):
+        ps.paired_difference([1.0, 2.0], [1.0])
+
+
+def test_the_interval_of_the_mean_covers_it_and_narrows_with_n():
+    rng = np.random.default_rng(11)
+    small, large = rng.normal(5.0, 1.0, 10), rng.normal(5.0, 1.0, 400)
+    lo_s, hi_s = ps.interval(small)
+    lo_l, hi_l = ps.interval(large)
+    assert lo_s <= small.mean() <= hi_s and lo_l <= large.mean() <= hi_l
+    assert (hi_l - lo_l) < (hi_s - lo_s) and lo_l < 5.0 < hi_l
+    assert all(math.isnan(x) for x in ps.interval([]))  # no data: no interval

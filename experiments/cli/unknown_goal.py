@@ -25,6 +25,7 @@ from experiments.cli.arguments import add_execution_arguments, int_in
 from experiments.sweeps.executors import default_workers
 from experiments.sweeps.table_io import writable_dir
 from experiments.sweeps.config import load_sweep_config
+from experiments import paired_stats
 from experiments.sweeps.executors import run_sweep
 from experiments.sweeps.table import CONFIG_FILE
 from experiments.faults.report import TrialEvents, count_faults, fault_table
@@ -132,6 +133,36 @@ def plot_errors(rows: Sequence[UnknownGoalRow], path: Path, technique: str = "VA
     return path
 
 
+def paired_section(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow]) -> list[str]:
+    """Per goal: mean and median error with 95 % bootstrap intervals; steering against the control, paired by
+    volunteer and goal (experiments/paired_stats.py)."""
+    lines = ["## Statistics", "",
+             "95 % percentile bootstrap intervals (trials resampled); the control pairs each search with the same "
+             "volunteer, goal and seed without haptic steering (Wilcoxon signed-rank, rank-biserial r).", "",
+             "| condition | goal | mean [cm] [95 % CI] | median [cm] [95 % CI] | timeouts |", "|---|---|---|---|---|"]
+    for c in cfg.conditions:
+        for g in sorted({r.goal_index for r in rows}):
+            e = [100 * r.error_m for r in rows if r.condition == c and r.goal_index == g]
+            if not e:
+                continue
+            (m_lo, m_hi), (d_lo, d_hi) = paired_stats.interval(e, np.mean), paired_stats.interval(e, np.median)
+            timeouts = sum(r.end == "timeout" for r in rows if r.condition == c and r.goal_index == g)
+            lines.append(f"| {LABELS[c]} | {g} | {np.mean(e):.1f} [{m_lo:.1f}, {m_hi:.1f}] | "
+                         f"{np.median(e):.1f} [{d_lo:.1f}, {d_hi:.1f}] | {timeouts} of {len(e)} |")
+    by = {(r.volunteer, r.goal_index, r.condition): r for r in rows}
+    pairs = sorted({(v, g) for v, g, c in by if (v, g, "haptic") in by and (v, g, "no_haptic") in by})
+    if len(pairs) >= 2:
+        d = paired_stats.paired_difference([100 * by[(v, g, "haptic")].error_m for v, g in pairs],
+                                           [100 * by[(v, g, "no_haptic")].error_m for v, g in pairs])  # fmt: skip
+        lines += ["", f"Steering minus control, over {d.n} paired searches: mean {d.mean_difference:+.1f} cm "
+                  f"[{d.mean_ci[0]:+.1f}, {d.mean_ci[1]:+.1f}], Wilcoxon p = {d.p:.2g}, r = {d.effect_r:+.2f} "
+                  f"({paired_stats.side_of(d.mean_ci, 0.0)} zero)."]
+    share = {c: sum(r.end == "timeout" for r in rows if r.condition == c) / max(1, sum(r.condition == c for r in rows))
+             for c in cfg.conditions}
+    lines += ["Searches ending by timeout: " + ", ".join(f"{LABELS[c]} {100 * v:.0f} %" for c, v in share.items()) + ".", ""]
+    return lines
+
+
 def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats: Sequence[GoalStats]) -> str:
     lines = [
         "# Unknown goal (thesis sec. 4.4, fig. 4.14)",
@@ -175,6 +206,7 @@ def render_summary(cfg: UnknownGoalConfig, rows: Sequence[UnknownGoalRow], stats
         mean_c = float(np.mean([s.mean_m for s in c]))
         lines.append(f"- Haptic guidance: mean error over all goals {100 * mean_h:.1f} cm with steering, "
                      f"{100 * mean_c:.1f} cm without ({mean_h / mean_c:.2f}x).")
+    lines += ["", *paired_section(cfg, rows)]
     for c in cfg.conditions:
         sel = [r for r in rows if r.condition == c]
         away = sum(r.error_m > math.dist(cfg.p_start_world_m[:2], (r.goal_x, r.goal_y)) for r in sel)
