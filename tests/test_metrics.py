@@ -134,3 +134,18 @@ def test_stats_quartiles_and_nan_handling():
     assert (s.n, s.median, s.p25, s.p75, s.mean) == (5, 3.0, 2.0, 4.0, 3.0)
     assert s.iqr == 2.0
     assert stats([]).n == 0 and math.isnan(stats([]).median)
+
+
+def test_impulse_and_force_squared_integral_closed_form():
+    t, p, f = straight_line(force=10.0)  # 10 N for 500 periods of 4 ms = 2.0 s, then the last sample
+    m = compute_metrics(t, p, f, t_end_s=2.004, end="released", p_goal_xy_m=(0.5, 0.0), cfg=CFG)
+    assert m.impulse_Ns == pytest.approx(10.0 * 2.0)
+    assert m.force_sq_integral_N2s == pytest.approx(100.0 * 2.0)
+    # a handle held still under a push: no work at all, but the effort of holding 10 N for 2 s is all there
+    still = np.repeat(p[:1], len(p), axis=0)
+    m0 = compute_metrics(t, still, f, t_end_s=2.004, end="timeout", p_goal_xy_m=(0.5, 0.0), cfg=CFG)
+    assert m0.energy_abs_J == 0.0 and m0.impulse_Ns == pytest.approx(20.0)
+    # 3D force: |f| counts the vertical part too
+    f3 = np.tile([3.0, 0.0, 4.0], (len(t), 1))
+    m3 = compute_metrics(t, p, f3, t_end_s=2.004, end="released", p_goal_xy_m=(0.5, 0.0), cfg=CFG)
+    assert m3.impulse_Ns == pytest.approx(5.0 * 2.0) and m3.force_sq_integral_N2s == pytest.approx(25.0 * 2.0)

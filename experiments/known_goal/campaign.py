@@ -111,17 +111,10 @@ def simulate_trial(job: TrialJob) -> TrialOutput:
     end = outcome.end
     m = compute_metrics(log.t_s, log.p_grip, log.f_hand, outcome.t_end_s, end, cfg.experiment.p_goal_xy_m, cfg.metrics)
     row = TrialRow(
-        trial.volunteer,
-        trial.technique,
-        trial.rep,
-        trial.order,
-        trial.seed,
-        *m,
-        end,
-        outcome.fault,
-        flatten_params(spec.volunteer.to_dict()),
-        res.faults,
-    )
+        trial.volunteer, trial.technique, trial.rep, trial.order, trial.seed, m.completion_time_s, m.position_error_m,
+        m.path_length_m, m.energy_abs_J, m.energy_net_J, m.reached, end, outcome.fault,
+        flatten_params(spec.volunteer.to_dict()), res.faults, m.impulse_Ns, m.force_sq_integral_N2s,
+    )  # fmt: skip
     series = TrialSeries(
         trial.key,
         normalised_time_profile(log.t_s, log.d_xy, log.f_hand, cfg.metrics),

@@ -19,7 +19,8 @@ from experiments.known_goal.tables import DampingProfile, TrialRow, TrialSeries
 COLOURS = {"VAF": "tab:blue", "IAF-L": "tab:green", "IAF-M": "m", "IAF-H": "tab:red"}
 BOX_FIGURES = (  # (file, thesis figure, [(field, axis label, scale)])
     ("time.png", "4.6", [("completion_time_s", "completion time [s]", 1.0)]),
-    ("energy.png", "4.7", [("energy_abs_J", "absolute work ∫|f·v|dt [J]", 1.0), ("energy_net_J", "net work ∫f·v dt [J]", 1.0)]),
+    ("energy.png", "4.7", [("energy_abs_J", "absolute work ∫|f·v|dt [J]", 1.0), ("energy_net_J", "net work ∫f·v dt [J]", 1.0),
+                           ("impulse_Ns", "impulse ∫|f|dt [N·s]", 1.0), ("force_sq_integral_N2s", "∫|f|²dt [N²·s]", 1.0)]),
     ("error.png", "4.8", [("position_error_m", "horizontal position error [mm]", 1000.0)]),
     ("path_length.png", "4.9", [("path_length_m", "horizontal path length [m]", 1.0)]),
 )

@@ -46,6 +46,11 @@ during period k (held constant over the period). The goal is the vertical line t
 - energy_abs_J = sum over k0 <= k < k1 of |f_k . (p_k+1 - p_k)|: the absolute work, integral of |f.v| dt
   (equal to it whenever f.v keeps its sign within a 4 ms period). Braking work (f against v) adds to
   energy_abs_J and subtracts from energy_net_J.
+- impulse_Ns = sum over k0 <= k < k1 of |f_k| (t_k+1 - t_k): the force-time integral of the operator's push,
+  integral of |f| dt (3D). Effort as force held over time: unlike the work it does not vanish when the
+  handle moves slowly (thesis sec. 4.3.1 compares "energy" without defining it; see summary.md).
+- force_sq_integral_N2s = sum over k0 <= k < k1 of |f_k|^2 (t_k+1 - t_k): integral of |f|^2 dt, which weighs
+  large forces more (a common effort cost in motor control).
 - reached = the operator released the handle at the goal before the time limit (end == "released") AND
   position_error_m <= goal_radius_m ({goal_radius_m:g} m).
 - damping profile: d_xy (the horizontal virtual damping the controller used) resampled by linear
@@ -67,6 +72,8 @@ class TrialMetrics(NamedTuple):
     energy_abs_J: float
     energy_net_J: float
     reached: bool
+    impulse_Ns: float  # ∫|f| dt
+    force_sq_integral_N2s: float  # ∫|f|² dt
 
 
 def onset_index(f_hand_N: np.ndarray, onset_force_N: float) -> int:
@@ -90,6 +97,8 @@ def compute_metrics(
     k0 = onset_index(f_hand_N, cfg.onset_force_N)
     dp = np.diff(p_grip_m[k0:], axis=0)  # (k1 - k0, 3)
     work_J = np.einsum("ij,ij->i", f_hand_N[k0:-1], dp)
+    dt_s = np.diff(t_s[k0:])
+    f_norm_N = np.linalg.norm(f_hand_N[k0:-1], axis=1)
     error_m = float(math.dist(p_grip_m[-1, :2], p_goal_xy_m))
     return TrialMetrics(
         completion_time_s=float(t_end_s - t_s[k0]),
@@ -98,6 +107,8 @@ def compute_metrics(
         energy_abs_J=float(np.sum(np.abs(work_J))),
         energy_net_J=float(np.sum(work_J)),
         reached=bool(end == "released" and error_m <= cfg.goal_radius_m),
+        impulse_Ns=float(np.sum(f_norm_N * dt_s)),
+        force_sq_integral_N2s=float(np.sum(f_norm_N**2 * dt_s)),
     )
 
 

@@ -29,6 +29,8 @@ METRICS = (  # (field, label, unit, scale from SI to the unit shown)
     ("path_length_m", "path length (horizontal)", "m", 1.0),
     ("energy_abs_J", "absolute work ∫ abs(f·v) dt", "J", 1.0),
     ("energy_net_J", "net work ∫ f·v dt", "J", 1.0),
+    ("impulse_Ns", "impulse ∫ abs(f) dt", "N·s", 1.0),
+    ("force_sq_integral_N2s", "force² integral ∫ f² dt", "N²·s", 1.0),
 )
 PREFERRED_FORCE_COLUMN = "vol.preferred_force_N"  # the operator model's sustained force (trials.csv column)
 AT_MIN_TOL = 0.05  # damping counts as "at d_min" within this fraction of (d_max - d_min) above d_min

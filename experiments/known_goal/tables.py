@@ -7,6 +7,8 @@ TRIALS_FORMAT and SERIES_FORMAT below).
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -37,6 +39,8 @@ TRIAL_COLUMNS = (
     "path_length_m",
     "energy_abs_J",
     "energy_net_J",
+    "impulse_Ns",
+    "force_sq_integral_N2s",
     "reached",
     "end",
     "fault",
@@ -64,6 +68,8 @@ class TrialRow(NamedTuple):
     fault: str  # "" unless end == "fault"
     volunteer_params: tuple[tuple[str, str], ...]  # (column name, value as written)
     faults: FaultSummary = NO_FAULTS  # controller faults, solver failures, speed-guard events
+    impulse_Ns: float = math.nan  # ∫|f| dt (experiments/known_goal/metrics.py)
+    force_sq_integral_N2s: float = math.nan  # ∫|f|² dt
 
     @property
     def key(self) -> TrialKey:
@@ -96,6 +102,8 @@ class TrialRow(NamedTuple):
                 fault=rec["fault"],
                 volunteer_params=tuple((c, rec[c]) for c in header[len(TRIAL_COLUMNS) :]),
                 faults=fault_summary_from(rec),
+                impulse_Ns=parse_float(rec["impulse_Ns"]),
+                force_sq_integral_N2s=parse_float(rec["force_sq_integral_N2s"]),
             )
         except (KeyError, ValueError) as exc:
             raise ResultsFormatError(f"bad trials.csv row {list(cells)!r}: {exc}") from None
