@@ -35,21 +35,13 @@ def _rows(spec: dict[str, tuple[tuple[float, float], float, float, float]], end:
 # Every claim of the thesis holds: times 1.05 / 0.70 / 0.30, VAF's spread smaller than IAF-L's, IAF-L < VAF < IAF-M
 # < IAF-H in work, errors under 10 mm with VAF below IAF-L and about IAF-M's, VAF's path the shortest and the
 # constant filters' growing with inertia.
-AS_THESIS = _rows({
-    "VAF": ((10.4, 10.6), 0.0040, 1.0, 19.0),
-    "IAF-L": ((9.5, 10.5), 0.0060, 1.1, 18.0),
-    "IAF-M": ((14.0, 16.0), 0.0042, 1.2, 25.0),
-    "IAF-H": ((34.0, 36.0), 0.0070, 1.3, 30.0),
-})
+AS_THESIS = _rows({"VAF": ((10.4, 10.6), 0.0040, 1.0, 19.0), "IAF-L": ((9.5, 10.5), 0.0060, 1.1, 18.0),
+                   "IAF-M": ((14.0, 16.0), 0.0042, 1.2, 25.0), "IAF-H": ((34.0, 36.0), 0.0070, 1.3, 30.0)})
 SHAPE_AS_THESIS = DampingShape(t_settle=0.30, settled_share=0.55, share_at_min=0.6, end_peak_fraction=0.9, mean_Ns_per_m=150.0)
 # Every claim fails: VAF twice as slow as every filter and more spread, lowest work, a 20 mm error, the longest path,
 # the constant filters' paths shortening with inertia, a damping profile unlike the thesis's.
-CONTRARY = _rows({
-    "VAF": ((15.0, 25.0), 0.020, 1.5, 10.0),
-    "IAF-L": ((9.5, 10.5), 0.010, 1.3, 20.0),
-    "IAF-M": ((9.5, 10.5), 0.005, 1.2, 30.0),
-    "IAF-H": ((9.5, 10.5), 0.005, 1.1, 40.0),
-})
+CONTRARY = _rows({"VAF": ((15.0, 25.0), 0.020, 1.5, 10.0), "IAF-L": ((9.5, 10.5), 0.010, 1.3, 20.0),
+                  "IAF-M": ((9.5, 10.5), 0.005, 1.2, 30.0), "IAF-H": ((9.5, 10.5), 0.005, 1.1, 40.0)})
 SHAPE_CONTRARY = DampingShape(t_settle=0.70, settled_share=0.10, share_at_min=0.2, end_peak_fraction=0.2, mean_Ns_per_m=300.0)
 
 
