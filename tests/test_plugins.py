@@ -103,3 +103,25 @@ def test_a_campaign_refuses_a_plugin_that_does_not_load_before_writing_results(t
     )
     with pytest.raises(ExperimentConfigError):
         cfg.check_controllers()
+
+
+@pytest.mark.slow
+def test_the_readme_plugins_run_through_vaf_unknown_goal_and_a_bad_one_is_refused_first(tmp_path):
+    lines = PYTHON.splitlines()
+    n = int(re.search(r"With the first (\d+) lines above saved", README).group(1))
+    (tmp_path / "my_plugins.py").write_text("\n".join(lines[:n]) + "\n", encoding="utf-8")
+    (tmp_path / "ug.toml").write_text('volunteers = 1\ngoals = 1\ntime_limit_s = 20.0\nlaw = "my_plugins.py:HeavyNearGoal"\n'
+                                      'operator = "my_plugins.py:SteadyPush"\n', encoding="utf-8")  # fmt: skip
+    vaf = str(Path(sys.executable).parent / "vaf")
+    out = subprocess.run([vaf, "unknown-goal", "--config", "ug.toml", "--out", "ug", "--quiet"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    with open(tmp_path / "ug" / "unknown_goal.csv", encoding="utf-8", newline="") as f:
+        rows = list(csv.DictReader(f))
+    # the steady push knows the goal: it lets go within 1 cm in both conditions (the operator plug-in ran)
+    assert len(rows) == 2 and all(r["end"] == "released" and float(r["error_m"]) < 0.011 for r in rows)
+    assert 'law = "' + str(tmp_path / "my_plugins.py") + ':HeavyNearGoal"' in (tmp_path / "ug" / "config.toml").read_text()
+    (tmp_path / "bad.toml").write_text('volunteers = 1\ngoals = 1\nlaw = "my_plugins.py:NoSuchLaw"\n', encoding="utf-8")
+    bad = subprocess.run([vaf, "unknown-goal", "--config", "bad.toml", "--out", "bad", "--quiet"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert bad.returncode == 2 and "has no attribute 'NoSuchLaw'" in bad.stderr and not (tmp_path / "bad").exists()

@@ -38,6 +38,7 @@ from experiments.unknown_goal.experiment import (
     UnknownGoalConfig,
     UnknownGoalJob,
     UnknownGoalRow,
+    check_plugins,
     goal_stats,
     population_seed,
     simulate_trial,
@@ -75,6 +76,7 @@ def config_from_args(args: argparse.Namespace) -> UnknownGoalConfig:
 
 def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
+    check_plugins(cfg)
     workers = args.workers or default_workers()
     trials = trial_list(cfg)
     writable_dir(args.out)

@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from controller.plugins import checked
 from experiments import geometry
 from experiments.errors import ExperimentConfigError, check
 from sim.cell import KEEPOUT_CENTER_XY_M, KEEPOUT_RADIUS_M
@@ -58,8 +59,15 @@ class UnknownGoalConfig:
     goal_distance_range_m: tuple[float, float] = (0.20, 0.70)  # from the start [m]
     time_limit_s: float = 40.0  # one shot per goal
     technique: str = "VAF"  # the controller preset (the thesis ran the VAF only; an IAF is a control without guidance)
+    # plug-ins (controller/plugins.py), "" for none: a parameter law replacing the preset's (function(config) ->
+    # ParameterLaw), and an operator replacing the synthetic human (function(volunteer, task, seed) -> operator)
+    law: str = ""
+    operator: str = ""
 
     def __post_init__(self) -> None:
+        for name in ("law", "operator"):
+            if getattr(self, name):
+                object.__setattr__(self, name, checked(name, getattr(self, name), ExperimentConfigError))
         check.integer_in("volunteers", self.volunteers, 1, MAX_VOLUNTEERS)
         check.integer_in("goals", self.goals, 1, MAX_GOALS)
         check.integer_in("seed", self.seed, 0, 2**63, hi_open=True)  # fits an int64 column
@@ -85,6 +93,33 @@ class UnknownGoalConfig:
             "p_start_world_m", list(start), start, ControllerConfig.preset(self.technique).safety, f"the {self.technique} preset"
         )
         geometry.check_grip_point("p_start_world_m", list(start), start)
+
+
+def controller_config(cfg: UnknownGoalConfig) -> Any:
+    """The trials' ControllerConfig: the technique's preset, with the plug-in law if one is named."""
+    from controller.config import ControllerConfig
+
+    controller = ControllerConfig.preset(cfg.technique)
+    if not cfg.law:
+        return controller
+    return dataclasses.replace(controller, admittance=dataclasses.replace(controller.admittance, law=cfg.law))
+
+
+def check_plugins(cfg: UnknownGoalConfig) -> None:
+    """Load the plug-ins once, as a trial would (ExperimentConfigError naming the key), before results are written."""
+    from controller.controller import AdmittanceController
+    from controller.errors import ControllerError
+    from controller.kinematics import Kinematics
+    from sim.errors import SimError
+    from sim.trial import operator_factory
+
+    try:
+        if cfg.law:
+            AdmittanceController(controller_config(cfg), Kinematics())
+        if cfg.operator:
+            operator_factory(cfg.operator)
+    except (ControllerError, SimError) as exc:
+        raise ExperimentConfigError(str(exc)) from None
 
 
 class UnknownGoalTrial(NamedTuple):
@@ -219,16 +254,16 @@ def make_task(cfg: UnknownGoalConfig, goal_xy_m: tuple[float, float]) -> Any:
 
 
 def simulate_trial(job: UnknownGoalJob) -> UnknownGoalRow:
-    """One unknown-goal trial with the configured technique (the VAF by default)."""
-    from controller.config import ControllerConfig
+    """One unknown-goal trial with the configured technique (the VAF by default) and plug-ins."""
     from sim.trial import TrialSpec, run_trial
 
     cfg, trial = job.config, job.trial
     spec = TrialSpec(
-        ControllerConfig.preset(cfg.technique),
+        controller_config(cfg),
         volunteer_for(cfg, trial.volunteer, trial.condition),
         make_task(cfg, trial.goal_xy_m),
         trial.seed,
+        operator=cfg.operator,
     )
     res = run_trial(spec)
     final = res.log.p_grip[-1]
