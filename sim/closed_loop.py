@@ -29,6 +29,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from controller.types import Fault, Measurement, fault_names  # numpy only: no pinocchio, no casadi
 from sim.errors import check
 from sim.ft_sensor import FtSensor, FtSensorConfig
 from sim.plant import Plant, PlantState
@@ -207,8 +208,6 @@ class ClosedLoop:
     def period(self, f_hand_world_N: np.ndarray | None = None, enabled: bool = True) -> PeriodRecord:
         """One period. The operator's force, or `f_hand_world_N` when given (an external push; the operator is
         not stepped); `enabled` is the handle's enabling switch."""
-        from controller.types import Measurement  # lazy: sim/ is importable for tools that only need the plant
-
         k, t, state, plant = self.k, self.t_next_s, self.state, self.plant
         out = None
         if f_hand_world_N is None:
@@ -235,8 +234,6 @@ class ClosedLoop:
 
     def status(self, rec: PeriodRecord) -> tuple[End, LoopFault]:
         """After the period `rec`: (FAULT, why), (RELEASED | TIMEOUT, NONE) or (RUNNING, NONE)."""
-        from controller.types import Fault
-
         fault = plant_fault(self.plant, self._w_physical, self.limits)  # the physical reading, not an injected one
         if not fault and getattr(getattr(rec.step, "diag", None), "faults", Fault.NONE) & Fault.FORCE_LIMIT:
             fault = LoopFault.FORCE_LIMIT  # (a controller of one's own may report no diagnostics)
@@ -254,8 +251,6 @@ class ClosedLoop:
         """`duration_s` more periods with no hand on the handle and the enabling switch released; each record
         goes to `watch`. The names of the first controller fault seen ('' if none, or if the controller reports
         no diagnostics)."""
-        from controller.types import Fault, fault_names
-
         first = ""
         zeros3 = np.zeros(3)
         for _ in range(int(round(duration_s / self.plant.cfg.period_s))):

@@ -164,7 +164,7 @@ def run_trial(
     if isinstance(operator, type) or not hasattr(operator, "step"):  # a factory: made after the tare
         make_operator = functools.partial(operator, spec.volunteer, task, spec.seed)
     else:
-        make_operator = functools.partial(_same, operator)
+        make_operator = lambda: operator  # noqa: E731 - the object itself
     injector = FaultInjector(spec.sim.faults, plant.cfg.period_s) if spec.sim.faults else None
     loop = ClosedLoop.start(
         plant, spec.sim.ft_sensor, rng, controller, start_configuration(task.p_start_world), task.p_goal_world,
@@ -176,10 +176,6 @@ def run_trial(
     if injector is not None:
         injector.finish(controller)  # the controller may be used again: it must not keep an injected failure
     return TrialResult(outcome, log.result(loop.t0_s), np.asarray(task.p_goal_world, float), tally.summary())
-
-
-def _same(obj: Any) -> Any:
-    return obj
 
 
 def operator_factory(reference: str) -> OperatorFactory:

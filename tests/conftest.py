@@ -29,3 +29,10 @@ def run_cli(capsys) -> Callable[[list[str]], tuple[int, str, str]]:
         return code, out.out, out.err
 
     return run
+
+
+def write_config(tmp_path, text: str) -> str:
+    """A TOML file `text` in tmp_path; its path (for --config)."""
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    return str(path)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import write_config
 from experiments import cli
 from experiments.cli.campaign import config_from_args
 from experiments.known_goal.campaign import prepare_dir
@@ -54,12 +55,6 @@ def test_bad_arguments_one_line_exit_2(run_cli, capsys, argv, message):
     assert err.count("\n") == 1 and "Traceback" not in err and out == ""
 
 
-def _config(tmp_path: Path, text: str) -> str:
-    path = tmp_path / "c.toml"
-    path.write_text(text)
-    return str(path)
-
-
 @pytest.mark.parametrize(
     ("text", "message"),
     [
@@ -70,7 +65,7 @@ def _config(tmp_path: Path, text: str) -> str:
     ],
 )
 def test_bad_config_file_one_line_exit_2(run_cli, tmp_path, capsys, text, message):
-    path = _config(tmp_path, text)
+    path = write_config(tmp_path, text)
     code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"])
     assert code == 2
     assert message in err and path in err
@@ -93,7 +88,7 @@ def test_resume_into_a_different_campaign_is_refused(run_cli, tmp_path, capsys):
 
 
 def test_config_then_quick_then_flags(tmp_path):
-    path = _config(tmp_path, "[experiment]\nvolunteers = 7\nreps = 4\nseed = 9\n")
+    path = write_config(tmp_path, "[experiment]\nvolunteers = 7\nreps = 4\nseed = 9\n")
     parse = cli.build_parser().parse_args
     assert config_from_args(parse(["campaign", "--config", path])).experiment.volunteers == 7
     exp = config_from_args(parse(["campaign", "--config", path, "--quick", "--reps", "3"])).experiment

@@ -12,6 +12,7 @@ import tomli_w
 from controller.config import to_dict
 from controller.errors import ConfigError
 from experiments.cli import campaign
+from conftest import write_config
 from experiments import cli
 from experiments.cli import stability as cmd_stability
 from experiments.cli.campaign import config_from_args
@@ -37,12 +38,6 @@ def assert_one_line_error(code: int, err: str, command: str, *names: str) -> Non
         assert name in err, (name, err)
 
 
-def _config(tmp_path: Path, text: str) -> str:
-    path = tmp_path / "c.toml"
-    path.write_text(text)
-    return str(path)
-
-
 # --- 1. unreachable start and goal -----------------------------------------------------------------
 
 
@@ -65,14 +60,14 @@ def _config(tmp_path: Path, text: str) -> str:
     ],
 )
 def test_unreachable_geometry_is_refused_before_anything_is_written(run_cli, tmp_path, capsys, text, names):
-    path = _config(tmp_path, text)
+    path = write_config(tmp_path, text)
     code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet"])
     assert_one_line_error(code, err, "campaign", path, *names)
     assert not (tmp_path / "out").exists()
 
 
 def test_the_record_command_checks_the_same_geometry(run_cli, tmp_path, capsys):
-    path = _config(tmp_path, "[experiment]\np_goal_xy_m = [5.0, 5.0]\n")
+    path = write_config(tmp_path, "[experiment]\np_goal_xy_m = [5.0, 5.0]\n")
     code, _, err = run_cli(["record", "--technique", "VAF", "--config", path, "--out", str(tmp_path / "r.rrd")])
     assert_one_line_error(code, err, "record", "experiment.p_goal_xy_m=[5.0, 5.0]")
     assert not (tmp_path / "r.rrd").exists()
@@ -218,7 +213,7 @@ def test_a_ray_address_without_a_cluster_is_named(run_cli, tmp_path, capsys, mon
 @pytest.mark.slow
 def test_a_campaign_without_a_released_trial_reports_it_and_resumes_from_a_partial_user_config(run_cli, tmp_path, capsys):
     """Every trial ends at a 0.3 s time limit; the user's --config is partial, the folder's config.toml is complete."""
-    path = _config(tmp_path, "[experiment]\nvolunteers = 1\nreps = 1\ntime_limit_s = 0.3\n")
+    path = write_config(tmp_path, "[experiment]\nvolunteers = 1\nreps = 1\ntime_limit_s = 0.3\n")
     argv = ["campaign", "--config", path, "--out", str(tmp_path / "out"), "--quiet", "--workers", "1"]
     code, out, err = run_cli(argv)
     assert code == 0, err
@@ -290,7 +285,7 @@ def test_a_truncated_sweep_config_is_not_resumed(run_cli, tmp_path, capsys, comm
 
 
 def test_a_controller_section_error_names_the_dotted_key(run_cli, tmp_path, capsys):
-    path = _config(tmp_path, "[controllers.VAF.joint_refs]\nmargin_rad = 3.0\n")
+    path = write_config(tmp_path, "[controllers.VAF.joint_refs]\nmargin_rad = 3.0\n")
     code, _, err = run_cli(["campaign", "--config", path, "--out", str(tmp_path / "out")])
     assert_one_line_error(code, err, "campaign", "controllers.VAF.joint_refs.margin_rad=3.0 must be in [0, ")
     assert not (tmp_path / "out").exists()
@@ -324,7 +319,7 @@ def test_any_config_error_reaching_main_is_one_line(run_cli, capsys, monkeypatch
 
 
 def test_a_partial_user_config_still_takes_defaults(tmp_path):
-    path = _config(tmp_path, "[experiment]\nvolunteers = 2\n[controllers.IAF-L.admittance]\nm_kg = 12.0\n")
+    path = write_config(tmp_path, "[experiment]\nvolunteers = 2\n[controllers.IAF-L.admittance]\nm_kg = 12.0\n")
     cfg = config_from_args(cli.build_parser().parse_args(["campaign", "--config", path]))
     assert cfg.experiment.volunteers == 2 and cfg.controller("IAF-L").admittance.m_kg == 12.0
     prepare_dir(cfg, tmp_path / "out")  # the folder's own file is written complete
