@@ -9,6 +9,7 @@ never mujoco). One concept per module:
 - min_curvature.py  minimum-curvature path and look-ahead axis (eqs. 3.7-3.31)
 - axis_qp.py      first axis that respects the robot's limits (sec. 3.5)
 - vaf.py          parameter laws: constant (IAF) and goal-driven variable (VAF)
+- goal_inference.py  several candidate goals: Bayesian belief, commit rule, the multi-goal law (thesis sec. 5.1)
 - safety.py       workspace boundaries, speed cap, force limit
 - joint_refs.py   joint position/speed references from the Cartesian velocity
 - kinematics.py   Pinocchio model of the arm, sensor and handle
@@ -39,6 +40,9 @@ _EXPORTS = {
     "ParameterLaw": "controller.vaf",
     "ConstantLaw": "controller.vaf",
     "VariableAdmittanceLaw": "controller.vaf",
+    "GoalBelief": "controller.goal_inference",
+    "GoalInferenceConfig": "controller.goal_inference",
+    "MultiGoalLaw": "controller.goal_inference",
     "ControllerError": "controller.errors",
     "ConfigError": "controller.errors",
     "SensorError": "controller.errors",

@@ -23,13 +23,14 @@ import settings
 from controller import plugins
 from controller.axis_qp import AxisQpConfig
 from controller.errors import ConfigError, check
+from controller.goal_inference import GoalInferenceConfig
 from controller.joint_refs import JointRefConfig
 from controller.robot_limits import joint_limits
 
 T = TypeVar("T")
 
 PRESETS = ("IAF-L", "IAF-M", "IAF-H", "VAF")
-BUILT_IN_LAWS = ("constant", "vaf")
+BUILT_IN_LAWS = ("constant", "vaf", "multi_goal")
 SPEED_HAND_GUIDING_M_S = 0.25  # ISO/TS 15066 hand guiding: the project's default speed cap [m/s]
 SPEED_CAP_MAX_M_S = 1.0  # the largest speed cap the configuration accepts [m/s]
 _IAF_PRESETS = {"IAF-L": (10.0, 100.0), "IAF-M": (25.0, 250.0), "IAF-H": (40.0, 400.0)}  # (m [kg], d [N·s/m])
@@ -59,7 +60,8 @@ class ForceConfig:
 class AdmittanceConfig:
     """Which parameter law drives the filter m dv/dt + d v = f, and the constant values it may use."""
 
-    # "constant" (IAF), "vaf", or a plug-in "package.module:function" / "file.py:function" (controller/plugins.py):
+    # "constant" (IAF), "vaf", "multi_goal" (the VAF toward a goal inferred among goal_inference.goals_world_m,
+    # controller/goal_inference.py), or a plug-in "package.module:function" / "file.py:function" (controller/plugins.py):
     # function(config: ControllerConfig) -> a controller.vaf.ParameterLaw
     law: str = "vaf"
     m_kg: float = 10.0  # mass of the constant law (xy when planar) [kg]
@@ -177,9 +179,13 @@ class ControllerConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     qp: AxisQpConfig = field(default_factory=AxisQpConfig)
     joint_refs: JointRefConfig = field(default_factory=JointRefConfig)
+    goal_inference: GoalInferenceConfig = field(default_factory=GoalInferenceConfig)  # law "multi_goal" only
 
     def __post_init__(self) -> None:
         check.positive("period_s", self.period_s)
+        if self.admittance.law == "multi_goal":
+            radius = self.safety.cylinder_radius_m if self.safety.keepout_cylinder else 0.0
+            self.goal_inference.check_goals(self.safety.cylinder_center_xy_m, radius, self.vaf.goal_radius_m)
         nyquist_hz = 0.5 / self.period_s
         if not self.force.cutoff_hz < nyquist_hz:
             raise ConfigError(
@@ -217,6 +223,15 @@ class ControllerConfig:
             raise ConfigError(f"unknown preset {name!r}; available: {', '.join(PRESETS)}")
         m_kg, d_Ns_per_m = _IAF_PRESETS[name]
         return cls(admittance=AdmittanceConfig(law="constant", m_kg=m_kg, d_Ns_per_m=d_Ns_per_m))
+
+    @classmethod
+    def multi_goal(cls, goals_world_m: Any, base: ControllerConfig | None = None, **inference: Any) -> ControllerConfig:
+        """`base` (default: the VAF preset) with the multi-goal law over the candidate goals `goals_world_m`
+        ((K, 3) points [m]); `inference`: other GoalInferenceConfig settings (e.g. commit_threshold=0.95)."""
+        base = cls() if base is None else base
+        goals = tuple(tuple(float(v) for v in g) for g in goals_world_m)
+        return replace(base, admittance=replace(base.admittance, law="multi_goal"),
+                       goal_inference=replace(base.goal_inference, goals_world_m=goals, **inference))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ControllerConfig:

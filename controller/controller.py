@@ -55,6 +55,7 @@ from controller.axis_qp import NLP_SOLVERS, AxisQp
 from controller.config import ControllerConfig
 from controller.errors import ControllerError, StateError
 from controller.force import ForcePreprocessor
+from controller.goal_inference import GoalBelief, MultiGoalLaw
 from controller.joint_refs import JointReferenceGenerator, JointRefResult
 from controller.kinematics import Kinematics, KinematicState
 from controller.safety import Safety
@@ -106,6 +107,8 @@ class AdmittanceController:
             self._law = VariableAdmittanceLaw(
                 config.vaf, adm.planar, adm.m_z_kg, adm.d_z_Ns_per_m, config.force.deadband_N, T, qp
             )
+            if adm.law == "multi_goal":
+                self._law = _multi_goal_law(config, self._law)
         self._q_ref: np.ndarray | None = None
         self._goal = np.zeros(3)
         self._t_prev_s = -math.inf
@@ -316,6 +319,15 @@ class AdmittanceController:
         diag = Diagnostics(t_s=t_s, f_world_N=self._f, v_ref_m_s=np.zeros(3), p_world_grip=self._p_e, law=law,
                            faults=faults, holding=True, limits=HELD)  # fmt: skip
         return StepResult(Command(self._q_ref.copy(), np.zeros(6)), diag)
+
+
+def _multi_goal_law(config: ControllerConfig, vaf: VariableAdmittanceLaw) -> MultiGoalLaw:
+    """The multi-goal law around the VAF `vaf`: free with the VAF's easy-axis parameters in every direction."""
+    sc, v, adm = config.safety, config.vaf, config.admittance
+    radius = sc.cylinder_radius_m if sc.keepout_cylinder else 0.0
+    belief = GoalBelief(config.goal_inference, config.period_s, sc.cylinder_center_xy_m, radius, config.force.deadband_N)
+    m_free = v.d_min_Ns_per_m / v.bandwidth_rad_s if v.mass_mode == "bandwidth" else v.m_min_kg
+    return MultiGoalLaw(belief, vaf, m_free, v.d_min_Ns_per_m, adm.m_z_kg, adm.d_z_Ns_per_m, adm.planar)
 
 
 def _finite_vector(name: str, value: np.ndarray, n: int) -> np.ndarray:

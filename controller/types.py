@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -69,6 +70,12 @@ class LawOutput(NamedTuple):
     # the ellipsoid's damping semi-axes along v1, v2, v3 this period (eq. 3.6; d_back along v1 behind the goal
     # half-space) [N·s/m]; zeros for a law without an ellipsoid
     d_semi_axes_Ns_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # the multi-goal law (controller/goal_inference.py): the belief in each candidate goal, the committed goal's
+    # index (-1 while free) and when that commitment was made, since the law's reset [s] (nan while free);
+    # () / -1 / nan for every other law
+    goal_belief: tuple[float, ...] = ()
+    committed_goal: int = -1
+    commit_time_s: float = math.nan
 
     @classmethod
     def constant(

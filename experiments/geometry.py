@@ -79,3 +79,35 @@ def check_safety_limits(name: str, shown: Any, p_world_m: Sequence[float], safet
                 f"{name}={shown!r}{at} lies inside the keep-out cylinder of {section} ({r:.3f} m from its axis); "
                 f"valid: more than {safety.cylinder_radius_m:g} m from {tuple(safety.cylinder_center_xy_m)}"
             )
+
+
+def check_goal_area(cfg: Any) -> None:
+    """ExperimentConfigError unless an experiment's goal area is well formed: `goal_radius_range_m` (from the column
+    axis, outside `keepout_radius_m`), `goal_angle_deg` (from +x) and `goal_distance_range_m` (from the start), each
+    an increasing pair."""
+    from experiments.errors import check
+
+    for name, unit in (("goal_radius_range_m", "m"), ("goal_angle_deg", "deg"), ("goal_distance_range_m", "m")):
+        lo, hi = check.vector(name, getattr(cfg, name), 2, unit)
+        check.less(f"{name}[0]", lo, f"{name}[1]", hi, unit)
+    if not cfg.goal_radius_range_m[0] > cfg.keepout_radius_m >= 0:
+        raise ExperimentConfigError(
+            f"goal_radius_range_m starts at {cfg.goal_radius_range_m[0]!r}: it must lie outside the keep-out "
+            f"radius {cfg.keepout_radius_m!r} m"
+        )
+    check.positive("goal_distance_range_m[0]", cfg.goal_distance_range_m[0], "m")
+
+
+def draw_area_point(rng: np.random.Generator, cfg: Any) -> tuple[float, float] | None:
+    """One draw of a goal, uniform over the area of `check_goal_area` (annulus sector around
+    `keepout_center_xy_m`); None if it falls outside the distance range from `p_start_world_m` (reject, draw again).
+    Reachability is the caller's check."""
+    (cx, cy), start = cfg.keepout_center_xy_m, cfg.p_start_world_m
+    r_lo, r_hi = cfg.goal_radius_range_m
+    a_lo, a_hi = (math.radians(a) for a in cfg.goal_angle_deg)
+    u_r, u_a = rng.random(2).tolist()
+    r = math.sqrt(r_lo**2 + u_r * (r_hi**2 - r_lo**2))  # uniform over the annulus' area
+    a = a_lo + u_a * (a_hi - a_lo)
+    g = (cx + r * math.cos(a), cy + r * math.sin(a))
+    d_lo, d_hi = cfg.goal_distance_range_m
+    return g if d_lo <= math.dist(g, start[:2]) <= d_hi else None

@@ -2,7 +2,9 @@
 
 `--save-logs` on a sweep command (campaign, unknown goal, stability) writes DIR/logs/<trial>.parquet for every trial
 it runs: one row per control period from the first period to the operator's release (or the time limit, or the fault
-that ended the loop), the columns of `SCHEMA` (name, unit, meaning). The file's metadata holds the trial's key, seed,
+that ended the loop), the columns of `SCHEMA` (name, unit, meaning), then, for a trial of the multi-goal law
+(`admittance.law = "multi_goal"`, controller/goal_inference.py) only, the variable group `VARIABLE_SCHEMA`: one
+`belief_g<i>` column per candidate goal (i = 0..K-1; `belief_columns`). The file's metadata holds the trial's key, seed,
 how it ended and the goal, so a log can be analysed on its own. The file is written atomically (a temporary file,
 then a rename): an interrupted run never leaves half a log.
 
@@ -11,7 +13,8 @@ then a rename): an interrupted run never leaves half a log.
     log.column("t_s"), log.column("d_xy_Ns_per_m"), log.meta["end"]
 
 `read` returns a `TrialLog`: the pyarrow Table itself (`.table`), numpy columns (`.column(name)`, `.vector(prefix)`
-for the x/y/z or j1..j6 columns of one quantity as an (n, k) array) and the metadata (`.meta`); no pandas needed.
+for the x/y/z or j1..j6 columns of one quantity as an (n, k) array, `.belief()` for the belief columns as an (n, K)
+array, K = 0 for any other law) and the metadata (`.meta`); no pandas needed.
 """
 
 from __future__ import annotations
@@ -73,19 +76,34 @@ SCHEMA: tuple[tuple[str, str, str], ...] = (
     ("joint_limited", "-", "the joint references could not deliver the velocity"),
     ("joint_refs_status", "-", "the joint references' status (ok, limited, failed, bad_input, hold)"),
     ("speed_guarded", "-", "the final check scaled the joint step down"),
+    ("committed_goal", "-", "the multi-goal law's committed goal, an index into goal_inference.goals_world_m "
+     "(-1: free, and always for any other law)"),
 )
-COLUMNS = tuple(name for name, _, _ in SCHEMA)
+COLUMNS = tuple(name for name, _, _ in SCHEMA)  # the columns every log has, in this order
+BELIEF_PREFIX = "belief_g"
+# (column pattern, unit, meaning): groups of columns a log has only for some laws, after COLUMNS
+VARIABLE_SCHEMA: tuple[tuple[str, str, str], ...] = (
+    (f"{BELIEF_PREFIX}<i>", "-", "the multi-goal law's belief in candidate goal i (i = 0..K-1, K goals in "
+     "goal_inference.goals_world_m); the K columns sum to 1; only in a multi-goal trial's log"),
+)
 _STRINGS = {"operator_phase", "qp_status", "qp_active", "faults", "joint_refs_status"}
 _BOOLS = {"holding", "speed_capped", "workspace_clipped", "joint_limited", "speed_guarded"}
-_INTS = {"faults_bits"}
+_INTS = {"faults_bits", "committed_goal"}
+
+
+def belief_columns(k: int) -> tuple[str, ...]:
+    """The names of the belief columns of a multi-goal trial with k candidate goals: belief_g0 .. belief_g{k-1}."""
+    return tuple(f"{BELIEF_PREFIX}{i}" for i in range(k))
 _NAN3 = (math.nan, math.nan, math.nan)
 
 
 class LogRecorder:
-    """Hook (sim.loop.Hook) that keeps every period of a trial as a row of `SCHEMA`."""
+    """Hook (sim.loop.Hook) that keeps every period of a trial as a row of `SCHEMA`, and the multi-goal law's
+    belief (`VARIABLE_SCHEMA`) when the law reports one."""
 
     def __init__(self) -> None:
         self._rows: list[tuple] = []
+        self._beliefs: list[tuple[float, ...]] = []  # one per row: LawOutput.goal_belief (() for any other law)
         self._t0_s: float | None = None
 
     def before_period(self, k: int, t_s: float) -> None:
@@ -111,10 +129,13 @@ class LogRecorder:
             *law.v1, law.s_bar, law.c, law.qp_status, ",".join(law.qp_active), law.qp_solve_us,
             fault_names(d.faults) if d.faults else "", int(d.faults), bool(d.holding), lim.speed_capped,
             lim.workspace_clipped, lim.joint_limited, lim.joint_refs_status, lim.speed_guarded,
+            int(getattr(law, "committed_goal", -1)),
         ))  # fmt: skip
+        self._beliefs.append(tuple(getattr(law, "goal_belief", ())))
 
     def table(self, meta: Mapping[str, Any] | None = None) -> Any:
-        """The rows as a pyarrow Table with `SCHEMA`'s columns (units and meanings in the field metadata) and `meta`
+        """The rows as a pyarrow Table with `SCHEMA`'s columns (units and meanings in the field metadata), then the
+        belief columns if the law reported a belief in any period (a period without one: nan), and `meta`
         (JSON-encoded) as the table's metadata."""
         import pyarrow as pa
 
@@ -124,6 +145,16 @@ class LogRecorder:
             kind = pa.string() if name in _STRINGS else pa.bool_() if name in _BOOLS else pa.int64() if name in _INTS else pa.float64()
             fields.append(pa.field(name, kind, metadata={"unit": unit, "meaning": meaning}))
             arrays.append(pa.array(list(values), type=kind))
+        k = max(map(len, self._beliefs), default=0)
+        if k:
+            belief = np.full((len(self._beliefs), k), np.nan)
+            for i, b in enumerate(self._beliefs):
+                belief[i, :len(b)] = b
+            unit = VARIABLE_SCHEMA[0][1]
+            for i, name in enumerate(belief_columns(k)):
+                meaning = f"the multi-goal law's belief in candidate goal {i} of {k}; the {k} belief columns sum to 1"
+                fields.append(pa.field(name, pa.float64(), metadata={"unit": unit, "meaning": meaning}))
+                arrays.append(pa.array(belief[:, i], type=pa.float64()))
         metadata = {"vaf_trial": json.dumps(dict(meta or {}), default=_json_default)}
         return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=metadata))
 
@@ -170,6 +201,14 @@ class TrialLog(NamedTuple):
             raise ExperimentConfigError(f"no vector {prefix!r} in this log (e.g. p_grip, f_hand, q, w_raw)")
         return np.column_stack([self.column(c) for c in names])
 
+    def belief(self) -> np.ndarray:
+        """The multi-goal law's belief columns belief_g0.. as an (n, K) array; (n, 0) for any other law's log."""
+        names = [c for c in self.table.column_names if c.startswith(BELIEF_PREFIX) and c[len(BELIEF_PREFIX):].isdigit()]
+        names.sort(key=lambda c: int(c[len(BELIEF_PREFIX):]))
+        if not names:
+            return np.zeros((len(self), 0))
+        return np.column_stack([self.column(c) for c in names]).astype(float)
+
     def __len__(self) -> int:
         return self.table.num_rows
 
@@ -214,4 +253,6 @@ def schema_markdown() -> str:
         else:
             lines.append(f"| `{name}` | {unit} | {meaning} |")
         i += len(group)
+    for name, unit, meaning in VARIABLE_SCHEMA:
+        lines.append(f"| `{name}` | {unit} | {meaning} |")
     return "\n".join(lines)

@@ -7,7 +7,10 @@ as static data:
   body's geoms (the pedestal) under `world/scene`; planes, meshes and height fields are not drawn (the
   viewer's grid lies at the floor instead);
 - the task: the goal line, the start point and the keep-out cylinder;
-- the styles of the time series, and the controller's configuration as a text document.
+- the styles of the time series, and the controller's configuration as a text document;
+- the multi-goal law (`admittance.law = "multi_goal"`, controller/goal_inference.py) only: its candidate goals
+  (`goal_inference.goals_world_m`) as vertical lines like the goal's, in a neutral grey, labelled, under
+  `world/task/candidates/g<i>` (the task's own goal line stays: it is the operator's goal, the law's is inferred).
 Every `every_k` periods, on the single timeline "sim_time" (seconds since the loop started):
 - each robot body's pose (`Transform3D`), from forward kinematics of the measured joint angles;
 - the handle's path (one segment per sample; the blueprint shows all segments up to the time cursor);
@@ -19,7 +22,8 @@ Every `every_k` periods, on the single timeline "sim_time" (seconds since the lo
   it, z semi-axis d_z (spatial law) or a thin ellipse (planar law); the constant law's is a circle
   (sphere) of radius d. The point `operating_point` lies at d_xy along the direction whose cosine with
   v1 is c: on the ellipse whenever d = h(c) (eq. 3.6, no rate limit);
-- v1 as an arrow, the minimum-curvature path to the goal and its look-ahead point p(s̄) (eq. 3.30);
+- v1 as an arrow, the minimum-curvature path to the goal and its look-ahead point p(s̄) (eq. 3.30)
+  (multi-goal law: to the committed goal; nothing while it is free, when it has no axis);
 - time series (SCALAR_SERIES, one entity per scalar), grouped by the controller's stages:
   - force preprocessing, `force/`: the raw FT wrench the controller received (`raw_sensor_N/fx..fz`,
     `raw_sensor_Nm/tx..tz`, sensor frame), the filtered force `f_world_N/x..z` (Diagnostics.f_world_N),
@@ -32,19 +36,28 @@ Every `every_k` periods, on the single timeline "sim_time" (seconds since the lo
     code (JOINT_REFS_STATUS_CODES) and the fault flags as their integer (controller.types.Fault);
   - joint space, `joints/`: `q_rad/j1..j6`, `q_ref_rad/j1..j6` (Command.q_ref_rad), `qd_rad_s/j1..j6`,
     `qd_ref_rad_s/j1..j6`;
+  - goal inference (multi-goal law only, not in SCALAR_SERIES): the belief in each candidate goal
+    `law/belief/g<i>` (LawOutput.goal_belief; they sum to 1) and the committed goal's index `law/committed_goal`
+    (-1 while free), in the law tab of `blueprint(multi_goal=True)`;
+- the multi-goal law's belief in 3D, `world/task/belief`: one point per candidate goal at the start's height, its
+  colour from grey (belief 0) to red (belief 1) and its radius growing with the belief (BELIEF_RADIUS_M), labelled
+  with the belief; the committed goal's point is gold and larger;
 - events, at the period they happen (every period is checked, whatever `every_k`), as text log lines
   under `log/`: `qp_status` (it changed; the first period's too), `qp_active` (the active set changed,
   with the constraints' names), `faults` (the fault set changed, with the names of controller.types.fault_names),
   `hold` (a hold started or ended), `limits` (a limit started acting, or the joint references failed),
-  `operator_phase` (the operator's phase changed), `outcome` (the trial's end) and `session` (`vaf
-  interactive`: `set_controller` when the technique is switched, `set_goal` when the goal moves).
+  `operator_phase` (the operator's phase changed), `outcome` (the trial's end), `session` (`vaf
+  interactive`: `set_controller` when the technique is switched, `set_goal` when the goal moves) and
+  `goal_inference` (multi-goal law: "committed to goal i" and "de-committed from goal i", with the belief).
 The poses and positions rerun stores are float32. `blueprint` lays the recording out with one tab per
-controller stage beside the 3D cell.
+controller stage beside the 3D cell (`blueprint(multi_goal=True)`, which `record_trial` uses for a multi-goal
+trial, adds the belief and the committed goal to the law tab).
 
 Streaming: `open_stream` tees a recording to a file and/or to rerun viewers (gRPC, `viewer_url`); with
 `batch_s` the recorder sends what it kept every batch_s of simulated time instead of once at the end, so a
 viewer shows the trial as it runs. `merge_recordings` puts several recordings into one, each under its own
-entity-path prefix, to compare them side by side on one timeline (`vaf view A.rrd B.rrd`).
+entity-path prefix, to compare them side by side on one timeline (`vaf view A.rrd B.rrd`); a merged multi-goal
+recording (one with `law/belief/`) gets the belief plots in its law tab.
 """
 
 from __future__ import annotations
@@ -84,6 +97,13 @@ PATH_SAMPLES = 41  # points drawn along the minimum-curvature path, s in [0, 1]
 GOAL_LINE_Z_M = (0.0, 0.9)  # the goal line is drawn between these heights
 KEEPOUT_HEIGHT_M = 0.9  # keep-out cylinder drawn from the robot's base (z = 0) up to this height
 VISIBLE_GEOM_GROUPS = (0, 1, 2)  # MuJoCo's viewer shows these groups by default (collision geoms: 3)
+CANDIDATE_COLOR = (150, 150, 150)  # the multi-goal law's candidate goal lines: neutral grey
+BELIEF_COLORS = ((170, 170, 170), (230, 25, 25))  # belief point colour at belief 0 and 1 (interpolated)
+COMMITTED_COLOR = (255, 200, 0)  # the committed goal's belief point
+BELIEF_RADIUS_M = (0.008, 0.035)  # belief point radius at belief 0 and 1 (interpolated)
+COMMITTED_EXTRA_RADIUS_M = 0.01  # the committed goal's point is this much larger
+BELIEF_ENTITY = "world/task/belief"
+CANDIDATES_ENTITY = "world/task/candidates"
 
 # The QP status as a number for the time series ("off": constant law or axis QP disabled).
 QP_STATUS_CODES = {
@@ -171,7 +191,17 @@ SCALAR_SERIES = SERIES + FORCE_SERIES + LAW_SERIES + FILTER_SERIES + SAFETY_SERI
 _SCALAR_INDEX = {entity: i for i, (entity, _, _) in enumerate(SCALAR_SERIES)}
 EVENT_ENTITIES = (
     "log/qp_status", "log/qp_active", "log/faults", "log/hold", "log/limits", "log/operator_phase", "log/session",
+    "log/goal_inference",
 )
+BELIEF_SERIES_PREFIX = "law/belief"  # multi-goal law: law/belief/g<i>, one series per candidate goal
+COMMITTED_SERIES = "law/committed_goal"  # multi-goal law: the committed goal's index, -1 while free
+
+
+def belief_series(k: int) -> tuple[tuple[str, str, tuple[int, int, int]], ...]:
+    """(entity, name, colour) of the belief series of k candidate goals (multi-goal law)."""
+    return tuple((f"{BELIEF_SERIES_PREFIX}/g{i}", f"belief g{i}", _JOINT_COLORS[i % len(_JOINT_COLORS)]) for i in range(k))
+
+
 LIVE_BATCH_S = 0.1  # streaming: the recorder sends what it kept every 0.1 s of simulated time
 VIEWER_URL_SCHEMES = ("rerun", "rerun+http", "rerun+https")
 VIEWER_PORT = 9876  # rerun's default viewer port
@@ -270,8 +300,9 @@ def _plot(prefix: str, name: str, *entities: str, y_range: tuple[float, float] |
     )
 
 
-def _stages(prefix: str) -> list[rrb.Container]:
-    """One container per controller stage (STAGES), each with that stage's time series."""
+def _stages(prefix: str, multi_goal: bool = False) -> list[rrb.Container]:
+    """One container per controller stage (STAGES), each with that stage's time series; multi_goal: the law tab
+    also shows the goal inference's belief and committed goal (a recording of the multi-goal law)."""
 
     def plot(name: str, *entities: str, y_range: tuple[float, float] | None = None) -> rrb.TimeSeriesView:
         return _plot(prefix, name, *entities, y_range=y_range)
@@ -285,6 +316,10 @@ def _stages(prefix: str) -> list[rrb.Container]:
         plot("sensor sample age [ms]", "force/sample_age_ms"),
         name="Force",
     )
+    inference = (
+        plot("goal belief", BELIEF_SERIES_PREFIX, y_range=(-0.05, 1.05)),
+        plot("committed goal (-1: free)", COMMITTED_SERIES),
+    ) if multi_goal else ()
     law = rrb.Vertical(
         plot("m [kg]", "plots/m_xy_kg", "law/m_z_kg"),
         plot("d [N·s/m]", "plots/d_xy_Ns_per_m", "law/d_z_Ns_per_m"),
@@ -292,6 +327,7 @@ def _stages(prefix: str) -> list[rrb.Container]:
         plot("v1 (world)", "law/v1", y_range=(-1.05, 1.05)),
         plot("QP status code, active constraints", "plots/qp_status", "law/qp_active_count"),
         plot("QP solve time [µs]", "law/qp_solve_us"),
+        *inference,
         name="Law",
     )
     filt = rrb.Vertical(
@@ -332,13 +368,16 @@ def _cell(prefix: str, name: str) -> rrb.Spatial3DView:
     )
 
 
-def blueprint(play_state: str = "playing", prefixes: Sequence[str] = ("",), labels: Sequence[str] = ()) -> rrb.Blueprint:
+def blueprint(play_state: str = "playing", prefixes: Sequence[str] = ("",), labels: Sequence[str] = (),
+              multi_goal: bool | Sequence[bool] = False) -> rrb.Blueprint:
     """The layout a recording opens on: the cell in 3D beside one tab per controller stage (STAGES: force
     preprocessing, law, filter, safety, joint references; DEFAULT_STAGE in front) and the event log.
 
     play_state: "playing" (from the start), "paused" or "following" (the time cursor at the end).
     prefixes: "" for a recording as the recorder writes it; several "/name" for the recordings that
     `merge_recordings` put side by side, one column each (cell, stages, events), titled by `labels`.
+    multi_goal: the recording is of the multi-goal law (its law tab shows the belief and the committed goal);
+    one bool for every prefix, or one per prefix.
     """
     if not prefixes:
         raise SimConfigError("prefixes=() must name at least one recording ('' for a plain one)")
@@ -348,19 +387,23 @@ def blueprint(play_state: str = "playing", prefixes: Sequence[str] = ("",), labe
     if labels and len(labels) != len(prefixes):
         raise SimConfigError(f"labels={tuple(labels)!r} must name each of the {len(prefixes)} prefixes")
     labels = tuple(labels) or tuple(p.lstrip("/") for p in prefixes)
+    if isinstance(multi_goal, bool):
+        multi_goal = (multi_goal,) * len(prefixes)
+    elif len(multi_goal) != len(prefixes):
+        raise SimConfigError(f"multi_goal={tuple(multi_goal)!r} must be one bool, or one per prefix ({len(prefixes)})")
     active = STAGES.index(DEFAULT_STAGE)
     if len(prefixes) == 1:
         prefix = prefixes[0]
-        stages = rrb.Tabs(*_stages(prefix), active_tab=active)
+        stages = rrb.Tabs(*_stages(prefix, bool(multi_goal[0])), active_tab=active)
         events = rrb.TextLogView(origin=_entity(prefix, "log"), name="Events")
         name = f"Cell: {labels[0]}" if prefix else "Cell"
         layout = rrb.Horizontal(_cell(prefix, name), rrb.Vertical(stages, events, row_shares=[4, 1]), column_shares=[3, 2])
     else:
         layout = rrb.Horizontal(*(
-            rrb.Vertical(_cell(prefix, f"Cell: {label}"), rrb.Tabs(*_stages(prefix), active_tab=active),
+            rrb.Vertical(_cell(prefix, f"Cell: {label}"), rrb.Tabs(*_stages(prefix, bool(mg)), active_tab=active),
                          rrb.TextLogView(origin=_entity(prefix, "log"), name=f"Events: {label}"),
                          row_shares=[2, 4, 1], name=label)
-            for prefix, label in zip(prefixes, labels)
+            for prefix, label, mg in zip(prefixes, labels, multi_goal)
         ))  # fmt: skip
     return rrb.Blueprint(
         layout,
@@ -392,6 +435,8 @@ class _Sample(NamedTuple):
     damping_half: np.ndarray  # (3,) drawn semi-axes
     damping_quat: np.ndarray  # (4,) xyzw
     law: _LawSample | None
+    belief: tuple[float, ...] = ()  # the multi-goal law's belief in each candidate goal (LawOutput.goal_belief)
+    committed_goal: int = -1  # its committed goal, -1 while free
 
 
 class _Event(NamedTuple):
@@ -413,6 +458,7 @@ class _EventState(NamedTuple):
     limits: frozenset[str] = frozenset()
     joint_refs_status: str | None = None
     phase: str | None = None
+    committed_goal: int = -1  # the multi-goal law's committed goal (-1: free, or another law)
 
 
 class RerunRecorder:
@@ -444,6 +490,8 @@ class RerunRecorder:
         self.batch_s = batch_s
         self._cfg = controller
         self._goal = np.asarray(task.p_goal_world, dtype=float)
+        self._belief_z_m = float(task.p_start_world[2])  # the multi-goal belief points are drawn at this height
+        self._goals = self._candidate_goals(controller)  # (K, 3) the multi-goal law's candidates, None otherwise
         self._model = mujoco.MjModel.from_xml_path(str(SCENE_PATH))
         self._data = mujoco.MjData(self._model)
         self._bodies = robot_bodies(self._model)
@@ -496,10 +544,32 @@ class RerunRecorder:
         goal_line = [[(gx, gy, GOAL_LINE_Z_M[0]), (gx, gy, GOAL_LINE_Z_M[1])]]
         self.stream.log("world/task/goal_line", rr.LineStrips3D(goal_line, radii=0.004, colors=(230, 25, 25)), static=True)
 
+    @staticmethod
+    def _candidate_goals(controller: ControllerConfig) -> np.ndarray | None:
+        """The multi-goal law's candidate goals (K, 3) [m], None for every other law."""
+        if controller.admittance.law != "multi_goal":
+            return None
+        return np.array(controller.goal_inference.goals_world_m, dtype=float).reshape(-1, 3)
+
+    def _log_candidates(self) -> None:
+        """The multi-goal law's candidate goals as vertical lines, and the styles of its belief series."""
+        s, goals = self.stream, self._goals
+        lines = [[(g[0], g[1], GOAL_LINE_Z_M[0]), (g[0], g[1], GOAL_LINE_Z_M[1])] for g in goals]
+        for i, line in enumerate(lines):
+            s.log(f"{CANDIDATES_ENTITY}/g{i}", rr.LineStrips3D([line], radii=0.003, colors=CANDIDATE_COLOR, labels=[f"g{i}"]),
+                  static=True)
+        for entity, name, color in belief_series(len(goals)):
+            s.log(entity, rr.SeriesLines(colors=color, names=name, widths=1.5), static=True)
+        s.log(COMMITTED_SERIES, rr.SeriesLines(colors=COMMITTED_COLOR, names="committed goal (-1: free)", widths=1.5),
+              static=True)
+
     def _log_controller(self) -> None:
-        """The controller's configuration, and the styles of the VAF's geometry the first time it is a VAF."""
+        """The controller's configuration, the styles of the VAF's geometry the first time it is a VAF (or the
+        multi-goal law, which guides with it once committed), and the multi-goal law's candidate goals."""
         s = self.stream
-        if self._cfg.admittance.law == "vaf" and not self._vaf_styles:
+        if self._goals is not None:
+            self._log_candidates()
+        if self._cfg.admittance.law in ("vaf", "multi_goal") and not self._vaf_styles:
             styles = (
                 ("world/law/operating_point", rr.Points3D.from_fields(radii=0.008, colors=(255, 80, 80))),
                 ("world/law/v1", rr.Arrows3D.from_fields(radii=0.005, colors=(230, 120, 0))),
@@ -516,6 +586,7 @@ class RerunRecorder:
         now on, its configuration replaces the static one, and `log/session` says so."""
         self.write()  # what was kept belongs to the previous controller's geometry
         self._cfg = controller
+        self._goals = self._candidate_goals(controller)
         self._log_controller()
         self._send_events([_Event(self._since_start(t_s), "log/session", f"controller: {name or controller.admittance.law}",
                                   "INFO")])
@@ -579,7 +650,17 @@ class RerunRecorder:
         phase = getattr(getattr(rec.operator, "diag", None), "phase", None)
         if phase is not None and phase != last.phase:
             ev.append(_Event(t_s, "log/operator_phase", f"operator phase: {phase}", "INFO"))
-        self._state = _EventState(law.qp_status, active, faults, holding, acting, status, phase)
+        committed = int(law.committed_goal) if law.goal_belief else -1  # only a law that reports a belief commits
+        if committed != last.committed_goal and law.goal_belief:
+            belief = law.goal_belief
+            if last.committed_goal >= 0:
+                j = last.committed_goal
+                b = f"{belief[j]:.3f}" if j < len(belief) else "n/a"
+                ev.append(_Event(t_s, "log/goal_inference", f"de-committed from goal {j} (belief {b})", "WARN"))
+            if committed >= 0:
+                ev.append(_Event(t_s, "log/goal_inference",
+                                 f"committed to goal {committed} (belief {belief[committed]:.3f})", "INFO"))
+        self._state = _EventState(law.qp_status, active, faults, holding, acting, status, phase, committed)
 
     def _sample(self, rec: PeriodRecord) -> _Sample:
         diag, out = rec.step.diag, rec.operator
@@ -604,6 +685,8 @@ class RerunRecorder:
             half,
             quat,
             law,
+            tuple(float(b) for b in diag.law.goal_belief),
+            int(diag.law.committed_goal),
         )
 
     @staticmethod
@@ -657,7 +740,14 @@ class RerunRecorder:
         planar = cfg.admittance.planar
         thin = PLANAR_ELLIPSE_HALF_THICKNESS_M / DAMPING_SCALE_M_PER_NS_PER_M
         v1 = np.asarray(diag.law.v1, dtype=float)
-        if not np.any(v1):  # constant law: the same damping in every direction
+        goal = self._goal
+        if self._goals is not None:  # the multi-goal law: the VAF toward the committed goal, no axis while free
+            k = int(diag.law.committed_goal)
+            if 0 <= k < len(self._goals):
+                goal = self._goals[k]
+            else:
+                v1 = np.zeros(3)
+        if not np.any(v1):  # constant law (or a free multi-goal law): the same damping in every direction
             half = np.array([diag.law.d_xy_Ns_per_m, diag.law.d_xy_Ns_per_m, thin if planar else diag.law.d_z_Ns_per_m])
             return half * DAMPING_SCALE_M_PER_NS_PER_M, np.array([0.0, 0.0, 0.0, 1.0]), None
         vaf = cfg.vaf
@@ -674,7 +764,7 @@ class RerunRecorder:
         if vaf.axis == "min_curvature" and diag.law.qp_status != "at_goal":
             project = (lambda x: (x[0], x[1], 0.0)) if planar else tuple
             cubic = min_curvature_path(project(p.tolist()), project(self._v_ref_prev.tolist()),
-                                       project(self._goal.tolist()), vaf.tau_s)
+                                       project(goal.tolist()), vaf.tau_s)
             lift = np.array([0.0, 0.0, p[2]]) if planar else np.zeros(3)  # the planar law works at z = 0
             path = np.array([cubic.position(si) for si in np.linspace(0.0, 1.0, PATH_SAMPLES)]) + lift
             look_ahead = np.array(cubic.position(diag.law.s_bar)) + lift
@@ -713,6 +803,7 @@ class RerunRecorder:
             )
             s.send_columns("world/law/damping", time, damping)
             self._write_law(rows, t, p_law)
+            self._write_belief(rows, t)
             scalars = np.array([r.scalars for r in rows])
             for i, (entity, _, _) in enumerate(SCALAR_SERIES):
                 column = scalars[:, i]
@@ -739,6 +830,37 @@ class RerunRecorder:
         for entity, lines in by_entity.items():
             self.stream.send_columns(entity, [rr.TimeColumn(TIMELINE, duration=[e.t_s for e in lines])],
                                      rr.TextLog.columns(text=[e.text for e in lines], level=[e.level for e in lines]))
+
+    def _write_belief(self, rows: Sequence[_Sample], t: np.ndarray) -> None:
+        """The multi-goal law's belief: one series per goal, the committed goal, and the goals' points coloured
+        by belief (K points per sample: a partitioned column)."""
+        goals = self._goals
+        if goals is None:
+            return
+        K = len(goals)
+        idx = [i for i, r in enumerate(rows) if len(r.belief) == K]
+        if not idx:
+            return
+        s = self.stream
+        b = np.array([rows[i].belief for i in idx], dtype=float)  # (n, K)
+        committed = np.array([rows[i].committed_goal for i in idx], dtype=int)
+        time = [rr.TimeColumn(TIMELINE, duration=t[idx])]
+        for k, (entity, _, _) in enumerate(belief_series(K)):
+            s.send_columns(entity, time, rr.Scalars.columns(scalars=b[:, k]))
+        s.send_columns(COMMITTED_SERIES, time, rr.Scalars.columns(scalars=committed.astype(float)))
+        n = len(idx)
+        w = np.clip(np.nan_to_num(b, nan=0.0), 0.0, 1.0)[..., None]  # (n, K, 1)
+        lo, hi = (np.array(c, dtype=float) for c in BELIEF_COLORS)
+        colors = np.round(lo + (hi - lo) * w).astype(np.uint8)  # (n, K, 3)
+        radii = BELIEF_RADIUS_M[0] + (BELIEF_RADIUS_M[1] - BELIEF_RADIUS_M[0]) * w[..., 0]  # (n, K)
+        on = committed[:, None] == np.arange(K)[None, :]  # (n, K): the committed goal's point
+        colors[on] = COMMITTED_COLOR
+        radii = radii + COMMITTED_EXTRA_RADIUS_M * on
+        positions = np.tile(np.column_stack([goals[:, :2], np.full(K, self._belief_z_m)]), (n, 1))  # (n K, 3)
+        labels = [f"g{k} {b[j, k]:.2f}" + (" committed" if on[j, k] else "") for j in range(n) for k in range(K)]
+        points = rr.Points3D.columns(positions=positions, colors=colors.reshape(-1, 3), radii=radii.ravel(),
+                                     labels=labels).partition([K] * n)  # K points per sample
+        s.send_columns(BELIEF_ENTITY, time, points)
 
     def _write_law(self, rows: Sequence[_Sample], t: np.ndarray, p: np.ndarray) -> None:
         law_rows = [(i, r.law) for i, r in enumerate(rows) if r.law is not None]
@@ -792,18 +914,20 @@ def viewer_host_port(url: str) -> tuple[str, int]:
     return parts.hostname or "", parts.port or 443
 
 
-def open_stream(path: str | Path | None = None, urls: Sequence[str] = (), name: str = "") -> rr.RecordingStream:
-    """A new recording (its own recording id) that opens on `blueprint()`, written to `path` (.rrd) and/or
-    streamed to the rerun viewers at `urls` (`viewer_url`); `name` is the recording's name in the viewer."""
+def open_stream(path: str | Path | None = None, urls: Sequence[str] = (), name: str = "",
+                multi_goal: bool = False) -> rr.RecordingStream:
+    """A new recording (its own recording id) that opens on `blueprint(multi_goal=multi_goal)`, written to `path`
+    (.rrd) and/or streamed to the rerun viewers at `urls` (`viewer_url`); `name` is the recording's name in the
+    viewer; multi_goal: a recording of the multi-goal law (the law tab shows the goal inference)."""
     urls = tuple(viewer_url(u) for u in urls)
     if path is None and not urls:
         raise SimConfigError("open_stream needs a file path or at least one viewer url")
     stream = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     if not urls:
-        stream.save(Path(path), default_blueprint=blueprint())
+        stream.save(Path(path), default_blueprint=blueprint(multi_goal=multi_goal))
     else:
         sinks = ([rr.FileSink(Path(path))] if path is not None else []) + [rr.GrpcSink(u) for u in urls]
-        stream.set_sinks(*sinks, default_blueprint=blueprint())
+        stream.set_sinks(*sinks, default_blueprint=blueprint(multi_goal=multi_goal))
     if name:
         stream.send_recording_name(name)
     return stream
@@ -826,7 +950,7 @@ def record_trial(
     """Run one trial with a `RerunRecorder`: save the recording (with its blueprint) to `path` (.rrd; None:
     no file) and/or stream it live to the viewers at `urls` (`viewer_url`), in batches of LIVE_BATCH_S of
     simulated time. `hooks`: more sim.loop hooks to run the trial with (e.g. a per-period log)."""
-    stream = open_stream(path, urls, name)
+    stream = open_stream(path, urls, name, multi_goal=spec.controller.admittance.law == "multi_goal")
     recorder = RerunRecorder(stream, spec.controller, spec.task, every_k, batch_s=LIVE_BATCH_S if urls else None)
     outcome = None
     try:
@@ -851,6 +975,15 @@ def recording_label(path: str | Path) -> str:
     return Path(path).stem
 
 
+def records_belief(path: str | Path) -> bool:
+    """Does the recording at `path` hold the multi-goal law's belief series (`law/belief/`)?"""
+    return _holds_belief(RrdReader(path).stream())
+
+
+def _holds_belief(chunks: Any) -> bool:
+    return any(c.entity_path.startswith(f"/{BELIEF_SERIES_PREFIX}/") for c in chunks)
+
+
 def merge_recordings(paths: Sequence[str | Path], out: str | Path,
                      play_state: str = "playing") -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Write the recordings at `paths` into one recording at `out` (.rrd), each under its own entity-path prefix
@@ -872,16 +1005,19 @@ def merge_recordings(paths: Sequence[str | Path], out: str | Path,
             prefix, n = f"/{stem}_{n}", n + 1
         prefixes.append(prefix)
     labels: list[str] = []
+    multi_goal: list[bool] = []  # a recording of the multi-goal law: its law tab shows the belief
     chunks = []
     for prefix, p in zip(prefixes, paths):
         try:
             labels.append(recording_label(p))
-            chunks.extend(c.with_entity_path(prefix + c.entity_path) for c in RrdReader(p).stream()
-                          if not c.entity_path.startswith("/__"))  # recording properties: one set, the merged one's
+            own = [c for c in RrdReader(p).stream()
+                   if not c.entity_path.startswith("/__")]  # recording properties: one set, the merged one's
+            multi_goal.append(_holds_belief(own))
+            chunks.extend(c.with_entity_path(prefix + c.entity_path) for c in own)
         except (OSError, ValueError, RuntimeError) as exc:
             raise SimConfigError(f"recording {str(p)!r} cannot be read ({exc})") from None
     stream = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
-    stream.save(Path(out), default_blueprint=blueprint(play_state, prefixes, labels))
+    stream.save(Path(out), default_blueprint=blueprint(play_state, prefixes, labels, multi_goal))
     stream.send_recording_name(" | ".join(labels))
     stream.send_chunks(chunks)
     close_stream(stream)

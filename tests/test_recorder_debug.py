@@ -98,8 +98,11 @@ class Recording:
     def times_s(self, entity: str, component: str = "Scalars:scalars") -> np.ndarray:
         return np.array([t for t, _ in self.rows[(entity, component)]]) * 1e-9
 
+    def values(self, entity: str, component: str) -> list:
+        return [v for _, v in self.rows[(entity, component)]]
+
     def scalar(self, entity: str) -> np.ndarray:
-        values = [v for _, v in self.rows[(entity, "Scalars:scalars")]]
+        values = self.values(entity, "Scalars:scalars")
         assert all(len(v) == 1 for v in values), entity
         return np.array([v[0] for v in values], dtype=float)
 

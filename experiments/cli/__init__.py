@@ -24,6 +24,7 @@ COMMANDS = (
     ("interactive", "experiments.cli.interactive"),
     ("gym-baselines", "experiments.cli.gym_baselines"),
     ("unknown-goal", "experiments.cli.unknown_goal"),
+    ("multi-goal", "experiments.cli.multi_goal"),
     ("stability", "experiments.cli.stability"),
     ("faults", "experiments.cli.faults"),
 )
@@ -86,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-RESUMABLE_COMMANDS = ("campaign", "unknown-goal", "stability")  # sweeps whose finished trials are kept
+RESUMABLE_COMMANDS = ("campaign", "unknown-goal", "multi-goal", "stability")  # sweeps whose finished trials are kept
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -82,15 +82,7 @@ class UnknownGoalConfig:
             raise ExperimentConfigError(f"conditions={self.conditions!r} must be a non-empty subset of {CONDITIONS}")
         for name, n in (("p_start_world_m", 3), ("keepout_center_xy_m", 2)):
             check.vector(name, getattr(self, name), n, "m")
-        for name, unit in (("goal_radius_range_m", "m"), ("goal_angle_deg", "deg"), ("goal_distance_range_m", "m")):
-            lo, hi = check.vector(name, getattr(self, name), 2, unit)
-            check.less(f"{name}[0]", lo, f"{name}[1]", hi, unit)
-        if not self.goal_radius_range_m[0] > self.keepout_radius_m >= 0:
-            raise ExperimentConfigError(
-                f"goal_radius_range_m starts at {self.goal_radius_range_m[0]!r}: it must lie outside the keep-out "
-                f"radius {self.keepout_radius_m!r} m"
-            )
-        check.positive("goal_distance_range_m[0]", self.goal_distance_range_m[0], "m")
+        geometry.check_goal_area(self)
         check.in_range("time_limit_s", self.time_limit_s, 1, 600, "s")
         from controller.config import PRESETS, ControllerConfig
 
@@ -202,17 +194,11 @@ def reachable(p_world: tuple[float, float, float]) -> bool:
 def draw_goals(cfg: UnknownGoalConfig, volunteer: int) -> tuple[tuple[float, float], ...]:
     """The volunteer's goals (horizontal positions), uniform over the allowed area, by rejection."""
     rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, _GOAL_STREAM, volunteer]))
-    (cx, cy), start = cfg.keepout_center_xy_m, cfg.p_start_world_m
-    r_lo, r_hi = cfg.goal_radius_range_m
-    a_lo, a_hi = (math.radians(a) for a in cfg.goal_angle_deg)
-    d_lo, d_hi = cfg.goal_distance_range_m
+    z = cfg.p_start_world_m[2]
     goals: list[tuple[float, float]] = []
     for _ in range(_MAX_DRAWS):
-        u_r, u_a = rng.random(2).tolist()
-        r = math.sqrt(r_lo**2 + u_r * (r_hi**2 - r_lo**2))  # uniform over the annulus' area
-        a = a_lo + u_a * (a_hi - a_lo)
-        g = (cx + r * math.cos(a), cy + r * math.sin(a))
-        if d_lo <= math.dist(g, start[:2]) <= d_hi and reachable((g[0], g[1], start[2])):
+        g = geometry.draw_area_point(rng, cfg)
+        if g is not None and reachable((g[0], g[1], z)):
             goals.append(g)
             if len(goals) == cfg.goals:
                 return tuple(goals)
