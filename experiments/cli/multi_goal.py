@@ -274,9 +274,10 @@ def render_summary(cfg: MultiGoalExperimentConfig, rows: Sequence[MultiGoalRow])
               *fault_table([count_faults(LABELS[t], [TrialEvents(r.faults, r.end, r.fault) for r in rows if r.technique == t])
                             for t in cfg.techniques], "technique"),
               "", "## Reading it", "",
-              "- A first commitment is wrong when the operator's early motion heads toward another goal (goals nearly "
-              "in line from the start, or a path that first swings round the column); the belief keeps updating, so "
-              "a wrong commitment is followed by a de-commitment once the push goes elsewhere for long enough.",
+              "- The belief depends on the progress made toward each goal, so a goal that lies on the way to another "
+              "one cannot be told from it until the grip stops: such a trial never commits (the operator is then "
+              "guided as by IAF-L, free all the way). A first commitment is wrong when the early motion heads toward "
+              "another goal; the belief keeps updating, and a push elsewhere for decommit_hold_s de-commits.",
               "- The thesis proposes the scheme but did not test it: there is no thesis number to compare with.",
               "", f"Files: {CSV_FILE} (trials), {FIGURE_FILE}, {CONFIG_FILE} (`vaf multi-goal --config {CONFIG_FILE}` "
               "reruns it).", ""]
