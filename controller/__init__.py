@@ -15,6 +15,8 @@ never mujoco). One concept per module:
 - kinematics.py   Pinocchio model of the arm, sensor and handle
 - controller.py   AdmittanceController: one `step` per 4 ms period
 - plugins.py      plug-in laws named in a configuration ("module:function")
+- egm_guide.py    the PC side of ABB EGM: the controller against a robot controller (extra [robot])
+- ft_source.py    force/torque readings from outside the process (a UDP stream)
 
 The public names are importable from the package itself (`from controller import AdmittanceController`);
 they load on first use, so `import controller.types` stays cheap.

@@ -56,6 +56,9 @@ EOF
 "$VPY" -c "import gymnasium, sim; env = gymnasium.make('vaf/ManualGuidance-v0'); env.reset(seed=0); env.step(env.action_space.sample()); print('gym ok')"
 "$WORK/venv/bin/vaf" record --technique VAF --every-k 1000 --out "$RUN/trial.rrd"
 [ -s "$RUN/trial.rrd" ] || { echo "check_wheel: vaf record wrote no $RUN/trial.rrd" >&2; exit 1; }
+step "EGM on localhost from the installed package (the extra [robot] is in requirements.lock)"
+"$WORK/venv/bin/vaf" egm-demo --seconds 2 --technique IAF-L > "$RUN/egm.json"
+"$VPY" -c "import json, sys; r = json.load(open(sys.argv[1])); sys.exit(0 if r['packets']['lost'] == 0 else 'check_wheel: egm-demo lost packets')" "$RUN/egm.json"
 VERSION=$("$WORK/venv/bin/vaf" --version)
 echo "$VERSION"
 EXPECTED="vaf $("$VPY" -c 'import sys, tomllib; print(tomllib.load(open(sys.argv[1], "rb"))["project"]["version"])' "$REPO/pyproject.toml")"

@@ -15,6 +15,7 @@ trajectory log, whose trial is over, does not). A controller fault in them ends 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple, Protocol
 
 from sim.closed_loop import (  # noqa: F401 - the loop's vocabulary, re-exported
@@ -47,8 +48,10 @@ class Hook(Protocol):
     def after_period(self, rec: PeriodRecord) -> None: ...
 
 
-def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = ()) -> LoopOutcome:
-    """Run a set-up closed loop until release, fault or timeout, then the hands-off check."""
+def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = (), stop: Callable[[], str] | None = None) -> LoopOutcome:
+    """Run a set-up closed loop until release, fault or timeout, then the hands-off check. `stop`, called after
+    every period, may end the trial as a fault by returning its reason (e.g. the virtual IRC5's "no_reference":
+    the controller on the far side of the link stopped answering); "" goes on."""
     T = loop.plant.cfg.period_s
     while True:
         for h in hooks:
@@ -57,6 +60,10 @@ def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = ()) -> LoopOutcome:
         for h in hooks:
             h.after_period(rec)
         end, fault = loop.status(rec)
+        if not end and stop is not None:
+            reason = stop()
+            if reason:
+                end, fault = End.FAULT, reason
         if end:
             break
     released = rec.operator is not None and bool(rec.operator.released)

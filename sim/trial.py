@@ -148,6 +148,23 @@ def run_trial(
     factory (volunteer, task, seed) -> operator; by default spec.operator's plug-in, or the synthetic human."""
     if controller is not None and law is not None:
         raise SimConfigError("give run_trial a controller or a law for the default controller, not both")
+    if controller is None:
+        from controller.controller import AdmittanceController
+
+        controller = AdmittanceController(spec.controller, _kinematics(), law=law)
+    loop = start_loop(spec, controller, operator)
+    log = TrajectoryLog()
+    tally = FaultTally(loop.plant.cfg.period_s)
+    outcome = run(loop, (log, tally, *hooks))
+    if loop.injector is not None:
+        loop.injector.finish(controller)  # the controller may be used again: it must not keep an injected failure
+    return TrialResult(outcome, log.result(loop.t0_s), np.asarray(spec.task.p_goal_world, float), tally.summary())
+
+
+def start_loop(spec: TrialSpec, controller: Controller, operator: Operator | OperatorFactory | None = None) -> ClosedLoop:
+    """The trial of `spec` set up with `controller` (the robot placed at the task's start, the hands-off tare,
+    the controller reset and tared, the operator made): what `run_trial` runs, for a loop driven elsewhere (the
+    virtual IRC5 of sim/virtual_irc5.py runs it with a controller on the far side of an EGM link)."""
     if spec.controller.period_s != spec.sim.plant.period_s:
         raise SimConfigError(
             f"controller period_s={spec.controller.period_s} must equal sim.plant.period_s={spec.sim.plant.period_s}"
@@ -155,10 +172,6 @@ def run_trial(
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, 0x5E5]))
     plant = _plant(spec.sim.plant)
     task = spec.task
-    if controller is None:
-        from controller.controller import AdmittanceController
-
-        controller = AdmittanceController(spec.controller, _kinematics(), law=law)
     if operator is None:
         operator = operator_factory(spec.operator)
     if isinstance(operator, type) or not hasattr(operator, "step"):  # a factory: made after the tare
@@ -166,16 +179,10 @@ def run_trial(
     else:
         make_operator = lambda: operator  # noqa: E731 - the object itself
     injector = FaultInjector(spec.sim.faults, plant.cfg.period_s) if spec.sim.faults else None
-    loop = ClosedLoop.start(
+    return ClosedLoop.start(
         plant, spec.sim.ft_sensor, rng, controller, start_configuration(task.p_start_world), task.p_goal_world,
         spec.sim.tare_s, make_operator, task.time_limit_s, spec.sim.limits, injector, task.p_start_world[:2],
     )  # fmt: skip
-    log = TrajectoryLog()
-    tally = FaultTally(plant.cfg.period_s)
-    outcome = run(loop, (log, tally, *hooks))
-    if injector is not None:
-        injector.finish(controller)  # the controller may be used again: it must not keep an injected failure
-    return TrialResult(outcome, log.result(loop.t0_s), np.asarray(task.p_goal_world, float), tally.summary())
 
 
 def operator_factory(reference: str) -> OperatorFactory:

@@ -27,6 +27,9 @@ COMMANDS = (
     ("multi-goal", "experiments.cli.multi_goal"),
     ("stability", "experiments.cli.stability"),
     ("faults", "experiments.cli.faults"),
+    ("guide", "experiments.cli.guide"),
+    ("virtual-robot", "experiments.cli.virtual_robot"),
+    ("egm-demo", "experiments.cli.egm_demo"),
 )
 BENCHMARKS = (
     ("sim", "experiments.bench.sim"),
