@@ -9,7 +9,9 @@ them into the controller's `Measurement` and its `Command` back:
 - the measured joints come from `feedBack.joints`, the period's time from `feedBack.time` (the robot's clock:
   the controller's CLOCK check runs on it), the joint speeds by differencing the joints (EGM feedback carries no
   speeds; the controller uses them only for its joint-speed range check);
-- the force from an `FtSource` (controller/ft_source.py): the newest sample that arrived before the EGM message;
+- the force from an `FtSource` (controller/ft_source.py): the newest sample taken at or before the message's time
+  (the FT stream's time stamps must be on the robot's clock: the virtual IRC5's are; a real sensor's source must
+  map its own clock onto the robot's); a later sample waits for a later message;
 - the handle's enabling switch from `RAPIDfromRobot.dnum[0]` (1 held, 0 released; absent: held);
 - every reply echoes the robot's sequence number in `RAPIDtoRobot.dnum[0]`, so the robot side can tell a reply
   to this period from a late one.
@@ -21,7 +23,10 @@ until the robot is under EGM). End: `rapidExecState` RAPID_STOPPED (the robot si
 message for `idle_timeout_s`, or `stop()` returning True.
 
 Robustness: a datagram that does not parse, lacks six finite joints, or whose sequence number is not above the
-last one is counted (`malformed`, `out_of_order`) and not answered; nothing the network delivers raises.
+last one is counted (`malformed`, `out_of_order`) and not answered; nothing the network delivers raises. After a
+hiccup only the newest queued message is answered (the older ones are `stale`). 25 out-of-order messages in a row
+mean the robot restarted EGM: the session ends ("sequence_reset"; start `vaf guide` again). The idle timer runs
+from the last accepted message.
 """
 
 from __future__ import annotations
@@ -40,6 +45,8 @@ from controller.ft_source import KIND_TARE, FtSource
 from controller.types import Measurement, fault_names
 
 ROBOT_EXTRA = "pip install 'vaf-testbed[robot]' (abb-robot-client)"
+EGM_CLOCK_RESOLUTION_S = 1e-6  # EgmClock counts microseconds
+SEQUENCE_RESET_MESSAGES = 25  # this many out-of-order messages in a row: the robot restarted EGM (100 ms)
 
 
 class GuideError(ControllerError):
@@ -67,12 +74,13 @@ class GuideConfig:
 class GuideReport(NamedTuple):
     """What the PC side saw of one session."""
 
-    end: str  # "robot_stopped" | "idle" | "no_robot" | "stopped"
+    end: str  # "robot_stopped" | "idle" | "no_robot" | "stopped" | "sequence_reset" (the robot restarted EGM)
     periods: int  # EGM messages answered
     received: int  # EgmRobot datagrams that parsed, answered or not (not the final RAPID-stopped one)
     sent: int
     malformed: int
     out_of_order: int
+    stale: int  # older messages of a backlog (after a hiccup), dropped unanswered: only the newest is answered
     ft_received: int
     ft_malformed: int
     tare: str  # "robot" (the robot side's hands-off reading) | "stream" (own mean) | "" (never started)
@@ -92,12 +100,13 @@ def egm_client(port: int, host: str = "127.0.0.1") -> Any:
         from abb_robot_client.egm import EGM
     except ImportError:
         raise GuideError(f"the EGM client is not installed: {ROBOT_EXTRA}") from None
+    egm = EGM(0)  # bound to any free port on every interface; moved to host:port below
+    egm.socket.close()
+    egm.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        egm = EGM(0)  # bound to any free port on every interface; moved to host:port below
-        egm.socket.close()
-        egm.socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         egm.socket.bind((host, port))
-    except OSError as exc:
+    except (OSError, OverflowError) as exc:
+        egm.socket.close()
         raise GuideError(f"cannot listen for EGM on UDP {host}:{port}: {exc}") from None
     return egm
 
@@ -121,13 +130,67 @@ class EgmGuide:
 
     def serve(self, stop: Callable[[], bool] | None = None, ready: Callable[[], None] | None = None) -> GuideReport:
         """Answer EGM messages until the session ends (module docstring). `ready` is called once listening."""
-        cfg, ctrl, ft = self.cfg, self.controller, self.ft
-        n = dict(received=0, sent=0, malformed=0, out_of_order=0, holding=0)
+        try:
+            return self._serve(stop, ready)
+        finally:
+            self.egm.socket.close()
+
+    def _receive_newest(self, n: dict[str, int]) -> Any:
+        """The newest usable EgmRobot (waiting up to 50 ms for the first), the older queued ones counted as stale and
+        dropped: after a hiccup the PC answers the robot's present, not its past. A datagram that does not parse or
+        lacks six finite joints and a time (`malformed`), or that is not newer than the newest so far, never
+        displaces a usable one."""
+        newest, newest_addr = None, None
+        timeout = 0.05
+        while True:
+            try:
+                ok, state = self.egm.receive_from_robot(timeout=timeout)
+            except self._decode_error:
+                n["malformed"] += 1
+                timeout = 0.0
+                continue
+            timeout = 0.0
+            if not ok:
+                # the client answers whoever sent the last datagram it read: make that the newest usable one's sender
+                self.egm.egm_addr = newest_addr
+                return newest
+            msg = state.robot_message
+            if msg.HasField("rapidExecState") and msg.rapidExecState.state == msg.rapidExecState.RAPID_STOPPED:
+                return state  # the session's end overrides any backlog
+            n["received"] += 1
+            q_deg = state.joint_angles
+            if q_deg is None or len(q_deg) != 6 or not np.all(np.isfinite(q_deg)) or not msg.feedBack.HasField("time"):
+                n["malformed"] += 1
+                continue
+            if newest is not None:
+                if msg.header.seqno <= newest.robot_message.header.seqno:
+                    n["out_of_order"] += 1
+                    continue
+                n["stale"] += 1
+            newest, newest_addr = state, self.egm.egm_addr
+
+    def _take_ft(self, t_s: float) -> None:
+        """Move the FT samples taken at or before t_s (the robot's clock) from the stream into use; later ones wait
+        for a later message."""
+        self._pending.extend(self.ft.drain())
+        t_s += EGM_CLOCK_RESOLUTION_S  # the message's time is rounded to the EGM clock's microsecond
+        while self._pending and self._pending[0].t_sample_s <= t_s:
+            s = self._pending.popleft()
+            if s.kind == KIND_TARE:
+                self._tare_reading = s
+            else:
+                self._sample = s
+                self._recent.append(s)
+
+    def _serve(self, stop: Callable[[], bool] | None, ready: Callable[[], None] | None) -> GuideReport:
+        cfg, ctrl = self.cfg, self.controller
+        n = dict(received=0, sent=0, malformed=0, out_of_order=0, stale=0, holding=0)
         step_us: list[float] = []
         started, tare, first_fault, end = False, "", "", ""
         last_seq, q_prev, t_prev = -1, None, math.nan
-        tare_reading = None
-        sample = None
+        consecutive_out_of_order = 0
+        self._pending: deque[Any] = deque()
+        self._tare_reading = self._sample = None
         t_last_msg = time.monotonic()
         if ready is not None:
             ready()
@@ -135,44 +198,37 @@ class EgmGuide:
             if stop is not None and stop():
                 end = "stopped"
                 break
-            try:
-                ok, state = self.egm.receive_from_robot(timeout=0.05)
-            except self._decode_error:
-                n["malformed"] += 1
-                continue
+            state = self._receive_newest(n)
+            t0 = time.perf_counter()
             now = time.monotonic()
-            if not ok:
+            if state is None:
+                if not started:  # keep the stream flowing (the socket buffer would keep only its oldest ~1 s)
+                    self._take_ft(math.inf)
                 limit = cfg.idle_timeout_s if started else cfg.first_message_timeout_s
                 if now - t_last_msg > limit:
                     end = "idle" if started else "no_robot"
                 continue
-            t0 = time.perf_counter()
             msg = state.robot_message
-            t_last_msg = now
             if msg.HasField("rapidExecState") and msg.rapidExecState.state == msg.rapidExecState.RAPID_STOPPED:
                 end = "robot_stopped"
                 break
-            n["received"] += 1
             q_deg = state.joint_angles
             seq = msg.header.seqno
-            if q_deg is None or len(q_deg) != 6 or not np.all(np.isfinite(q_deg)) or not msg.feedBack.HasField("time"):
-                n["malformed"] += 1
-                continue
             if seq <= last_seq:
                 n["out_of_order"] += 1
+                consecutive_out_of_order += 1
+                if consecutive_out_of_order >= SEQUENCE_RESET_MESSAGES:  # the robot restarted EGM: a new session
+                    end = "sequence_reset"
                 continue
+            consecutive_out_of_order = 0
             last_seq = seq
+            t_last_msg = now
             q = np.radians(np.asarray(q_deg, dtype=float))
             t = msg.feedBack.time.sec + 1e-6 * msg.feedBack.time.usec
-            for s in ft.drain():
-                if s.kind == KIND_TARE:
-                    tare_reading = s
-                else:
-                    sample = s
-                    self._recent.append(s)
+            self._take_ft(t)
             if not started:
-                if tare_reading is not None:
-                    w_tare, tare = tare_reading.w_sensor, "robot"
+                if self._tare_reading is not None:
+                    w_tare, tare = self._tare_reading.w_sensor, "robot"
                 elif self._recent:
                     w_tare, tare = np.mean([s.w_sensor for s in self._recent], axis=0), "stream"
                 else:
@@ -185,6 +241,7 @@ class EgmGuide:
             q_prev, t_prev = q, t
             rapid = state.rapid_from_robot
             enabled = bool(rapid[0] > 0.5) if rapid is not None and len(rapid) else True
+            sample = self._sample
             w, t_sample = (sample.w_sensor, sample.t_sample_s) if sample is not None else (np.full(6, np.nan), t)
             res = ctrl.step(Measurement(t, w, t_sample, q, qd, enabled))
             d = res.diag
@@ -198,6 +255,7 @@ class EgmGuide:
             if self.egm.send_to_robot(q_ref_deg, qd_ref_deg, rapid_to_robot=[float(seq)]):
                 n["sent"] += 1
         us = np.array(step_us) if step_us else np.array([math.nan])
-        return GuideReport(end, len(step_us), n["received"], n["sent"], n["malformed"], n["out_of_order"],
+        ft = self.ft
+        return GuideReport(end, len(step_us), n["received"], n["sent"], n["malformed"], n["out_of_order"], n["stale"],
                            getattr(ft, "received", 0), getattr(ft, "malformed", 0), tare, n["holding"], first_fault,
                            float(np.median(us)), float(np.percentile(us, 99)))  # fmt: skip

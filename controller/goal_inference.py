@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -71,16 +71,21 @@ class GoalInferenceConfig:
 
     def __post_init__(self) -> None:
         goals = self.goals_world_m
+        if isinstance(goals, list):
+            goals = tuple(goals)
         if not isinstance(goals, tuple) or len(goals) > MAX_GOALS:
             raise ConfigError(f"goals_world_m={goals!r} must be a list of at most {MAX_GOALS} points [m]")
         object.__setattr__(self, "goals_world_m",
                            tuple(check.vector(f"goals_world_m[{i}]", g, 3, "m") for i, g in enumerate(goals)))  # fmt: skip
-        prior = self.prior
+        prior = tuple(self.prior) if isinstance(self.prior, list) else self.prior
+        object.__setattr__(self, "prior", prior)
         if prior:
             if not isinstance(prior, tuple) or len(prior) != len(goals):
                 raise ConfigError(f"prior={prior!r} must have one weight per goal ({len(goals)}), or be empty (uniform)")
             for i, w in enumerate(prior):
                 check.positive(f"prior[{i}]", w)
+            if not math.isfinite(math.fsum(prior)):
+                raise ConfigError(f"prior={prior!r}: the weights must have a finite sum")
         for name in ("rationality_per_m", "force_rate_per_s", "switch_rate_per_s", "commit_hold_s", "decommit_hold_s",
                      "column_clearance_m"):
             check.non_negative(name, getattr(self, name))
@@ -96,7 +101,7 @@ class GoalInferenceConfig:
         goals = self.goals_world_m
         if not goals:
             raise ConfigError("admittance.law='multi_goal' needs goal_inference.goals_world_m: at least one goal")
-        r_disc = radius_m + self.column_clearance_m
+        r_disc = radius_m + self.column_clearance_m if radius_m > 0.0 else 0.0  # no cylinder: no column to avoid
         for i, g in enumerate(goals):
             r = math.dist(g[:2], center_xy_m)
             if r <= r_disc:
@@ -114,7 +119,38 @@ class GoalInferenceConfig:
 def geodesic(p_xy: _XY, g_xy: _XY, center_xy: _XY, radius_m: float) -> tuple[float, _XY]:
     """(length [m], unit first direction) of the shortest planar path from p to g that stays out of the open disc
     (center, radius): the straight segment if it misses the disc, else tangent, arc, tangent (the shorter way
-    round). A p inside the disc is treated as on its rim (the path leaves it radially). Direction (0, 0) if p is at g."""
+    round). A point inside the disc (the grip may go where the disc's clearance is) first leaves it radially: the
+    length adds its depth, continuous at the rim, and the direction is the outward radius. Direction (0, 0) if p
+    is at g."""
+    extra, radial = 0.0, None
+    if radius_m > 0.0:
+        p_xy, depth_p, radial = _onto_rim(p_xy, g_xy, center_xy, radius_m)
+        g_xy, depth_g, _ = _onto_rim(g_xy, p_xy, center_xy, radius_m)
+        extra = depth_p + depth_g
+    length, direction = _geodesic_outside(p_xy, g_xy, center_xy, radius_m)
+    if radial is not None:
+        return length + extra, radial
+    return length + extra, direction
+
+
+def _onto_rim(p_xy: _XY, toward_xy: _XY, center_xy: _XY, r: float) -> tuple[_XY, float, _XY | None]:
+    """(p, 0, None) for a p outside the open disc; else (p moved radially onto the rim, the depth it moved, the
+    outward unit radius); at the very centre the radius toward `toward_xy`."""
+    px, py = p_xy[0] - center_xy[0], p_xy[1] - center_xy[1]
+    rho = math.hypot(px, py)
+    if rho >= r:
+        return p_xy, 0.0, None
+    if rho < 1e-12:
+        tx, ty = toward_xy[0] - center_xy[0], toward_xy[1] - center_xy[1]
+        n = math.hypot(tx, ty)
+        ux, uy = (tx / n, ty / n) if n > 1e-12 else (1.0, 0.0)
+    else:
+        ux, uy = px / rho, py / rho
+    return (center_xy[0] + r * ux, center_xy[1] + r * uy), r - rho, (ux, uy)
+
+
+def _geodesic_outside(p_xy: _XY, g_xy: _XY, center_xy: _XY, radius_m: float) -> tuple[float, _XY]:
+    """`geodesic` for p and g on or outside the disc."""
     px, py = p_xy[0] - center_xy[0], p_xy[1] - center_xy[1]
     gx, gy = g_xy[0] - center_xy[0], g_xy[1] - center_xy[1]
     dx, dy = gx - px, gy - py
@@ -278,14 +314,24 @@ class MultiGoalLaw:
     knows only the candidate goals of its configuration (the true goal would be a told-goal VAF).
     """
 
-    def __init__(self, belief: GoalBelief, vaf: object, m_free_kg: float, d_free_Ns_per_m: float,
+    def __init__(self, belief: GoalBelief, vaf: Any, m_free_kg: float, d_free_Ns_per_m: float,
                  m_z_kg: float, d_z_Ns_per_m: float, planar: bool) -> None:
         self.belief = belief
         self.vaf = vaf
         self.goals_world = np.array([[*g, 0.0][:3] for g in belief.cfg.goals_world_m], dtype=float)
-        z = (m_z_kg, d_z_Ns_per_m) if planar else (m_free_kg, d_free_Ns_per_m)
-        self._free = LawOutput(m_free_kg, d_free_Ns_per_m, *z, d_semi_axes_Ns_per_m=(d_free_Ns_per_m,) * 3)
+        self._m_free, self._d_free = m_free_kg, d_free_Ns_per_m
+        self._z = (m_z_kg, d_z_Ns_per_m) if planar else None
+        self._dd_max = vaf.cfg.d_rate_max_Ns_per_m_s * belief.period_s  # the VAF's rate limit holds when free too
+        self._d = d_free_Ns_per_m  # the free damping now (it ramps down to d_free after a de-commitment)
+        self._free = self._free_output()
         self._last = self._with_belief(self._free, belief.state)
+
+    def _free_output(self) -> LawOutput:
+        """The free parameters at the current free damping: isotropic, m following d (m_free / d_free)."""
+        d = self._d
+        m = self._m_free * d / self._d_free
+        z = self._z if self._z is not None else (m, d)
+        return LawOutput(m, d, *z, d_semi_axes_Ns_per_m=(d,) * 3)
 
     @property
     def last(self) -> LawOutput:
@@ -300,6 +346,8 @@ class MultiGoalLaw:
         p = p_world_grip.tolist()
         self.belief.reset((p[0], p[1]))
         self.vaf.reset(p_world_grip, self.goals_world[0])
+        self._d = self._d_free
+        self._free = self._free_output()
         self._last = self._with_belief(self._free, self.belief.state)
 
     def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
@@ -309,9 +357,18 @@ class MultiGoalLaw:
         p = kin.p_world_grip.tolist()
         f = f_world_N.tolist()
         st = self.belief.update((p[0], p[1]), (f[0], f[1]))
-        if st.event == "commit":
-            self.vaf.set_goal(kin.p_world_grip, self.goals_world[st.committed])
-        out = self.vaf.update(f_world_N, v_ref_m_s, q_rad, kin) if st.committed >= 0 else self._free
+        if st.event == "commit":  # the VAF takes over from the free parameters (its rate limits start there)
+            last = self._last
+            self.vaf.restart(kin.p_world_grip, self.goals_world[st.committed], last.d_xy_Ns_per_m, last.m_xy_kg)
+        elif st.event == "decommit":  # free again, from the damping the VAF had (ramping down at its rate limit)
+            self._d = self._last.d_xy_Ns_per_m
+        if st.committed >= 0:
+            out = self.vaf.update(f_world_N, v_ref_m_s, q_rad, kin)
+        else:
+            if self._d != self._d_free:
+                self._d = max(self._d_free, self._d - self._dd_max) if self._d > self._d_free else self._d_free
+                self._free = self._free_output()
+            out = self._free
         self._last = self._with_belief(out, st)
         return self._last
 

@@ -128,6 +128,15 @@ class VariableAdmittanceLaw:
         m_z, d_z = self._z_parameters()
         self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, 0.0, 0.0, "off", 0.0, (), self._semi_axes())
 
+    def restart(self, p_world_grip: np.ndarray, goal_world: np.ndarray, d_Ns_per_m: float, m_kg: float) -> None:
+        """A new task from the grip toward goal_world that continues from the damping and mass the filter uses now
+        (e.g. the multi-goal law's free ones at its commitment): the rate limits start from them, and until the
+        first push above the deadband they are held (reset would start from d_max)."""
+        self.reset(p_world_grip, goal_world)
+        self._d, self._m, self._c = d_Ns_per_m, m_kg, 1.0
+        m_z, d_z = self._z_parameters()
+        self._last = LawOutput(self._m, self._d, m_z, d_z, self._v1, 0.0, 1.0, "off", 0.0, (), self._semi_axes())
+
     def set_goal(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
         """New goal; the task (p_0 of eq. 3.31) starts where the grip is now."""
         self._p_start = self._project(p_world_grip.tolist())

@@ -16,8 +16,9 @@ except that every period's measurement crosses UDP to the PC and the joint refer
 Robot-side safety, as a real controller would:
 - no valid reference by the deadline: the last accepted reference is held at zero speed (`missed`); after
   `stall_periods` consecutive misses the motion stops and the trial ends as the fault "no_reference";
-- a reference step larger than `jump_tolerance` x the joint's speed limit x T is refused, the motion stops
-  and the trial ends as "reference_jump";
+- a reference step larger than `jump_tolerance` x the joint's speed limit x T (times the periods since the last
+  accepted reference, which held) or a speed reference above `jump_tolerance` x the limit is refused, the motion
+  stops and the trial ends as "reference_jump";
 - an answer with a sequence number not above the last accepted one is ignored (`out_of_order`), one that
   echoes an earlier period is late (`late`, ignored), a datagram that does not parse or lacks six finite joints
   is `malformed` (ignored); none of them crashes the robot side.
@@ -110,9 +111,14 @@ class EgmLink:
 
         self._decode_error = DecodeError
         self._step_max = cfg.jump_tolerance * np.asarray(qd_max_rad_s, float) * period_s
+        self._qd_max = cfg.jump_tolerance * np.asarray(qd_max_rad_s, float)
         self._timeout = cfg.reply_timeout_s or (period_s if cfg.realtime else 1.0)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((LOCALHOST, cfg.robot_port))
+        try:
+            self.sock.bind((LOCALHOST, cfg.robot_port))
+        except OSError as exc:
+            self.sock.close()
+            raise SimError(f"the virtual IRC5 cannot listen on UDP {LOCALHOST}:{cfg.robot_port}: {exc}") from None
         self.ft_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.port = self.sock.getsockname()[1]
         self._egm_addr, self._ft_addr = (LOCALHOST, cfg.egm_port), (LOCALHOST, cfg.ft_port)
@@ -122,6 +128,7 @@ class EgmLink:
         self._k = 0
         self._last_sensor_seq = -1
         self._consecutive_missed = 0
+        self._since_accepted = 0  # periods since the last accepted reference (its step may cover them all)
         self.stopped = ""
         self._q_ref: np.ndarray | None = None
         self._t_wall0: float | None = None
@@ -149,6 +156,7 @@ class EgmLink:
         self.sock.sendto(message, self._egm_addr)
         self._n["sent"] += 1
         answer = None if self.stopped else self._await(k, t_sent)
+        self._since_accepted += 1
         if answer is None:
             qd = np.zeros(6)
             if not self.stopped:
@@ -159,12 +167,15 @@ class EgmLink:
         else:
             q_new, qd = answer
             self._consecutive_missed = 0
-            if np.any(np.abs(q_new - self._q_ref) > self._step_max):
+            # a reference may cover every period since the last accepted one (the held ones), no more
+            if (np.any(np.abs(q_new - self._q_ref) > self._since_accepted * self._step_max)
+                    or np.any(np.abs(qd) > self._qd_max)):
                 self._n["refused"] += 1
                 self.stopped = "reference_jump"
                 qd = np.zeros(6)
             else:
                 self._q_ref = q_new
+                self._since_accepted = 0
         self._tracking = max(self._tracking, float(np.max(np.abs(self._q_ref - np.asarray(meas.q_rad)))))
         return _Step(Command(self._q_ref.copy(), qd))
 
@@ -205,9 +216,9 @@ class EgmLink:
         m.RAPIDfromRobot.dnum.append(1.0 if getattr(meas, "enabled", True) else 0.0)
         return m.SerializeToString()
 
-    def _await(self, k: int, t_sent: float) -> tuple[np.ndarray, np.ndarray] | None:
+    def _await(self, k: int, t_sent: float, timeout_s: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """The valid answer to period k, or None at the deadline (every other datagram counted and dropped)."""
-        deadline = t_sent + self._timeout
+        deadline = t_sent + (self._timeout if timeout_s is None else timeout_s)
         while True:
             wait = deadline - time.perf_counter()
             if wait <= 0.0 or not select.select([self.sock], [], [], wait)[0]:
@@ -244,13 +255,15 @@ class EgmLink:
         return np.radians(q), np.radians(qd) if qd else np.zeros(6)
 
     def finish(self) -> None:
-        """End the session: one EgmRobot with RAPID stopped (the PC side ends too), then close the sockets."""
+        """End the session: the answers still on their way are read for one more deadline (late), then one
+        EgmRobot with RAPID stopped (the PC side ends too), then the sockets close."""
         pb = self._pb
         m = pb.EgmRobot()
         m.header.seqno = self._k
         m.header.mtype = pb.EgmHeader.MSGTYPE_DATA
         m.rapidExecState.state = pb.EgmRapidCtrlExecState.RAPID_STOPPED
         try:
+            self._await(-1, time.perf_counter(), 2 * self.T)  # no period -1: what arrives is counted (late, ...)
             self.sock.sendto(m.SerializeToString(), self._egm_addr)
         finally:
             self.sock.close()

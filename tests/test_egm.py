@@ -25,7 +25,7 @@ from abb_robot_client.egm import EGM  # noqa: E402
 from controller.config import ControllerConfig, ConfigError  # noqa: E402
 from controller.egm_guide import EgmGuide, GuideConfig, GuideError, egm_client  # noqa: E402
 from controller.ft_source import FT_DATAGRAM, KIND_TARE, UdpFtSource, decode, encode  # noqa: E402
-from experiments.egm_demo.demo import compare_metrics, demo_spec, pc_report, start_pc  # noqa: E402
+from experiments.egm_demo.demo import compare_metrics, demo_spec, lost_packets, pc_report, start_pc, stop  # noqa: E402
 from experiments.known_goal.metrics import MetricsConfig, compute_metrics  # noqa: E402
 from sim.errors import SimConfigError  # noqa: E402
 from sim.trial import run_trial  # noqa: E402
@@ -155,26 +155,25 @@ def test_a_lockstep_egm_trial_equals_the_in_process_trial(kinematics):
         assert check.difference == pytest.approx(0.0, abs=1e-9 * max(1.0, abs(check.in_process))), check
 
 
-def test_ten_seconds_at_250_hz_lose_no_packet():
+def test_ten_seconds_at_250_hz_lose_no_packet(tmp_path):
     """The PC side in its own process, the virtual IRC5 in real time: every message of 10 s gets its answer."""
     spec = demo_spec("VAF", 0, None, 10.0)
-    proc, egm_port, ft_port = start_pc("VAF", GOAL)
+    proc, egm_port, ft_port = start_pc(spec.controller, GOAL, str(tmp_path))
     try:
         session = run_session(spec, VirtualIrc5Config(egm_port=egm_port, ft_port=ft_port), session_s=10.0)
         pc = pc_report(proc)
     finally:
-        proc.kill()
+        stop(proc)
     link = session.link
     assert link.periods == 2500 and 9.9 < session.session_s < 11.0
-    lost = (link.sent - pc["received"]) + (pc["sent"] - link.received - link.late)
-    assert lost == 0 and pc["malformed"] == link.malformed == 0
+    assert lost_packets(link, pc) == 0 and pc["malformed"] == link.malformed == 0
     assert link.stopped == "" and link.missed <= 25  # a shared 2-core machine may be late now and then
     assert 0 < link.round_trip_us_median < 4000 and pc["end"] == "robot_stopped"
 
 
-def test_a_stalled_pc_side_stops_the_robot():
+def test_a_stalled_pc_side_stops_the_robot(tmp_path):
     spec = demo_spec("VAF", 0, None, 10.0)
-    proc, egm_port, ft_port = start_pc("VAF", GOAL)
+    proc, egm_port, ft_port = start_pc(spec.controller, GOAL, str(tmp_path))
     timer = threading.Timer(1.5, os.kill, (proc.pid, signal.SIGSTOP))
     try:
         timer.start()
@@ -182,7 +181,7 @@ def test_a_stalled_pc_side_stops_the_robot():
     finally:
         timer.cancel()
         os.kill(proc.pid, signal.SIGCONT)
-        proc.kill()
+        stop(proc)
     link = session.link
     assert link.stopped == "no_reference" and session.outcome.end == "fault" and session.outcome.fault == "no_reference"
     assert link.missed >= 10 and 1.3 < session.outcome.t_end_s < 3.0  # detected within the stall periods
@@ -331,3 +330,95 @@ def test_cli_egm_demo_prints_the_report(capsys):
 
 def test_struct_layout_is_the_documented_72_bytes():
     assert FT_DATAGRAM.size == 72 == struct.calcsize("<4sIQd6d")
+
+
+# --- the PC side's handling of backlogs, clocks and restarts (a scripted robot) ------------------------------------
+
+
+def robot_message(seq, t_s, q_deg=(0.0, 10.0, 20.0, 0.0, 30.0, 0.0)):
+    m = egm_pb2.EgmRobot()
+    m.header.seqno = seq
+    m.feedBack.joints.joints.extend(q_deg)
+    m.feedBack.time.sec, m.feedBack.time.usec = int(t_s), round(1e6 * (t_s - int(t_s)))
+    return m.SerializeToString()
+
+
+class ScriptedRobot:
+    """A guide in a thread and a socket to script the robot side with."""
+
+    def __init__(self, kinematics, **guide_kw):
+        from controller.controller import AdmittanceController
+
+        self.ft = UdpFtSource(0)
+        cfg = GuideConfig(egm_port=0, goal_world_m=GOAL, idle_timeout_s=0.3, **guide_kw)
+        self.guide = EgmGuide(AdmittanceController(ControllerConfig.preset("IAF-L"), kinematics), cfg, self.ft)
+        self.egm_port = self.guide.egm_port  # (the guide closes its socket when the session ends)
+        self.tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.tx.bind(("127.0.0.1", 0))
+        self.tx.settimeout(2.0)
+        self.report = None
+        self.thread = threading.Thread(target=lambda: setattr(self, "report", self.guide.serve()), daemon=True)
+
+    def ft_sample(self, seq, t_s, w=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)):
+        self.tx.sendto(encode(seq, t_s, np.array(w)), ("127.0.0.1", self.ft.port))
+
+    def send(self, data):
+        self.tx.sendto(data, ("127.0.0.1", self.egm_port))
+
+    def answer(self):
+        m = egm_pb2.EgmSensor()
+        m.ParseFromString(self.tx.recv(65536))
+        return m
+
+    def finish(self):
+        self.thread.join(timeout=5)
+        self.tx.close()
+        self.ft.close()
+        return self.report
+
+
+def test_after_a_hiccup_only_the_newest_message_is_answered_with_a_sample_of_its_own_time(kinematics):
+    r = ScriptedRobot(kinematics)
+    for i in range(30):
+        r.ft_sample(i, 0.004 * i)  # hands-off samples up to t = 0.116 s
+    r.send(robot_message(1, 0.12))  # the first message starts the session
+    r.thread.start()
+    assert r.answer().RAPIDtoRobot.dnum[0] == 1.0
+    for i in range(30, 60):  # a backlog: messages 2..6 queued, and samples newer than most of them
+        r.ft_sample(i, 0.004 * i)
+    for seq in range(2, 7):
+        r.send(robot_message(seq, 0.12 + 0.004 * (seq - 1)))
+    assert r.answer().RAPIDtoRobot.dnum[0] == 6.0  # the present, not the past
+    time.sleep(0.6)  # idle: the session ends
+    report = r.finish()
+    assert report.stale == 4 and report.periods == 2 and report.end == "idle"
+    assert report.first_fault == ""  # no sample from the message's future (no SENSOR_TIME hold)
+
+
+def test_the_ft_stream_is_read_while_waiting_for_the_robot(kinematics):
+    r = ScriptedRobot(kinematics)
+    r.thread.start()
+    for i in range(600):  # 2.4 s of samples at 250 Hz (in bursts of 10): more than the socket buffer holds (~256)
+        r.ft_sample(i, 0.004 * i)
+        if i % 10 == 9:
+            time.sleep(0.04)
+    time.sleep(0.2)
+    r.send(robot_message(1, 2.4))
+    assert r.answer().RAPIDtoRobot.dnum[0] == 1.0
+    report = r.finish()
+    assert report.ft_received == 600 and report.tare == "stream" and report.first_fault == ""
+
+
+def test_a_robot_that_restarts_its_sequence_ends_the_session(kinematics):
+    r = ScriptedRobot(kinematics)
+    for i in range(30):
+        r.ft_sample(i, 0.004 * i)
+    r.thread.start()
+    for seq in range(100, 110):
+        r.send(robot_message(seq, 0.12 + 0.004 * seq))
+        r.answer()
+    for seq in range(30):  # EGM restarted from 0: never answered, and the idle timer is not fooled
+        r.send(robot_message(seq, 1.0 + 0.004 * seq))
+        time.sleep(0.002)
+    report = r.finish()
+    assert report.end == "sequence_reset" and report.out_of_order == 25 and report.periods == 10

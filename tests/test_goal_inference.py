@@ -100,10 +100,24 @@ def test_geodesic_around_a_disc_has_the_closed_form_length_and_leaves_on_the_tan
 
 def test_geodesic_from_inside_the_disc_leaves_radially_from_the_rim():
     r, a = 0.25, 1.0
-    length, u = geodesic((-0.1, 0.0), (a, 0.0), ORIGIN, r)  # p inside: treated as the rim point (-r, 0)
+    length, u = geodesic((-0.1, 0.0), (a, 0.0), ORIGIN, r)  # p inside: out radially to the rim point (-r, 0) first
     assert u == pytest.approx((-1.0, 0.0), abs=1e-12)
-    assert length == pytest.approx(math.sqrt(a * a - r * r) + r * (math.pi - math.acos(r / a)), rel=1e-12)
+    assert length == pytest.approx((r - 0.1) + math.sqrt(a * a - r * r) + r * (math.pi - math.acos(r / a)), rel=1e-12)
     assert geodesic((1.0, 2.0), (1.0, 2.0), ORIGIN, r) == (0.0, (0.0, 0.0))
+
+
+@given(angle=st.floats(-math.pi, math.pi), rho=st.floats(0.15, 0.2499), step=st.floats(1e-6, 1e-3),
+       heading=st.floats(-math.pi, math.pi))
+@settings(max_examples=200, deadline=None)
+def test_geodesic_length_is_continuous_inside_the_disc(angle, rho, step, heading):
+    """A grip inside the inflated disc but outside the 0.15 m safety cylinder (where the grip can be) moves a little:
+    the length moves a little too (at most 1 + r/rho times the step: the radial projection onto the rim), never
+    jumps (it did by up to r - rho when the inside point was taken for its rim point)."""
+    r, g = 0.25, (0.1, -0.6)
+    p = (rho * math.cos(angle), rho * math.sin(angle))
+    q = (p[0] + step * math.cos(heading), p[1] + step * math.sin(heading))
+    bound = step * (1.0 + r / max(min(math.hypot(*p), math.hypot(*q)), 1e-3)) + 1e-12
+    assert abs(geodesic(p, g, ORIGIN, r)[0] - geodesic(q, g, ORIGIN, r)[0]) <= bound
 
 
 @given(outside_points(n=3))

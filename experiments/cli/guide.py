@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = GuideConfig(egm_port=args.egm_port, host=args.host, goal_world_m=args.goal,
                       first_message_timeout_s=args.first_timeout, idle_timeout_s=args.idle_timeout)  # fmt: skip
     ft_port = args.ft if args.ft is not None else (args.egm_port + 1 if args.egm_port else 0)
+    if ft_port > 65535:
+        raise ExperimentConfigError(f"--egm-port {args.egm_port} leaves no port P+1 for the FT stream; give --ft udp:PORT")
     try:
         ft = UdpFtSource(ft_port, args.host)
     except OSError as exc:

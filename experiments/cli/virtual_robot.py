@@ -36,6 +36,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not 1.0 <= args.seconds <= 3600.0:
         raise ExperimentConfigError(f"--seconds {args.seconds!r} is out of range; valid: 1 to 3600")
+    if args.ft_port is None and args.egm_port == 65535:
+        raise ExperimentConfigError("--egm-port 65535 leaves no port P+1 for the FT stream; give --ft-port")
     spec = demo_spec(args.technique, args.volunteer, args.seed, args.seconds, args.config)
     cfg = VirtualIrc5Config(egm_port=args.egm_port, ft_port=args.ft_port or args.egm_port + 1,
                             stall_periods=args.stall_periods)  # fmt: skip

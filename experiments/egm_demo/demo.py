@@ -52,24 +52,39 @@ def demo_spec(technique: str, volunteer: int, seed: int | None, seconds: float, 
     return TrialSpec(cfg.controller(technique), person, task, s, cfg.sim)
 
 
-def start_pc(technique: str, goal: tuple[float, float, float], extra: tuple[str, ...] = ()) -> tuple[subprocess.Popen, int, int]:
-    """`vaf guide` in its own process on free local ports; (process, EGM port, FT port) once it listens."""
+def start_pc(controller: Any, goal: tuple[float, float, float], folder: str) -> tuple[subprocess.Popen, int, int]:
+    """`vaf guide` with the ControllerConfig `controller` (written to `folder`) in its own process on free local
+    ports; (process, EGM port, FT port) once it listens (ExperimentError if it does not within PC_START_TIMEOUT_S)."""
+    import selectors
+    from pathlib import Path
+
+    config = Path(folder) / "pc_controller.toml"
+    config.write_text(controller.dumps(), encoding="utf-8")
     goal_text = ",".join(repr(float(v)) for v in goal)
-    cmd = [sys.executable, "-m", "experiments.cli", "guide", "--egm-port", "0", "--ft", "udp:0", "--technique", technique,
-           "--goal", goal_text, "--first-timeout", str(PC_START_TIMEOUT_S), *extra]  # fmt: skip
+    cmd = [sys.executable, "-m", "experiments.cli", "guide", "--egm-port", "0", "--ft", "udp:0", "--config", str(config),
+           "--goal", goal_text, "--first-timeout", str(PC_START_TIMEOUT_S)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + PC_START_TIMEOUT_S
     assert proc.stdout is not None
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        if line.startswith(READY):
-            fields = dict(part.split("=", 1) for part in line.split()[1:])
-            return proc, int(fields["egm"]), int(fields["ft"])
-    proc.kill()
+    deadline = time.monotonic() + PC_START_TIMEOUT_S
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while (left := deadline - time.monotonic()) > 0 and sel.select(left):
+            line = proc.stdout.readline()
+            if not line:
+                break
+            if line.startswith(READY):
+                fields = dict(part.split("=", 1) for part in line.split()[1:])
+                return proc, int(fields["egm"]), int(fields["ft"])
+    stop(proc)
     err = proc.stderr.read() if proc.stderr is not None else ""
     raise ExperimentError(f"the PC side (vaf guide) did not start: {err.strip()[-500:]}")
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """Kill the process if it still runs, and reap it."""
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait(timeout=10)
 
 
 def pc_report(proc: subprocess.Popen, timeout_s: float = 10.0) -> dict[str, Any]:
@@ -78,11 +93,19 @@ def pc_report(proc: subprocess.Popen, timeout_s: float = 10.0) -> dict[str, Any]
         out, err = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, err = proc.communicate()
+        out, err = proc.communicate()  # also reaps it
     lines = [ln for ln in out.splitlines() if ln.startswith("{")]
     if not lines:
         raise ExperimentError(f"the PC side ended without a report (exit {proc.returncode}): {err.strip()[-500:]}")
     return json.loads(lines[-1])
+
+
+def lost_packets(link: Any, pc: dict[str, Any]) -> int:
+    """Datagrams that never arrived: EgmRobot the PC did not receive, and EgmSensor the robot side did not read
+    (every answer it read counts: in time, late, out of order or malformed)."""
+    to_pc = link.sent - pc["received"]
+    to_robot = pc["sent"] - (link.received + link.late + link.out_of_order + link.malformed)
+    return to_pc + to_robot
 
 
 class MetricCheck(NamedTuple):
@@ -111,15 +134,17 @@ def run_demo(technique: str = "VAF", seconds: float = 10.0, volunteer: int = 0, 
     from sim.trial import run_trial
     from sim.virtual_irc5 import VirtualIrc5Config, run_session
 
+    import tempfile
+
     spec = demo_spec(technique, volunteer, seed, seconds, config_path)
     goal = tuple(spec.task.p_goal_world)
-    proc, egm_port, ft_port = start_pc(technique, goal)
-    try:
-        session = run_session(spec, VirtualIrc5Config(egm_port=egm_port, ft_port=ft_port), session_s=seconds)
-        pc = pc_report(proc)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    with tempfile.TemporaryDirectory() as folder:
+        proc, egm_port, ft_port = start_pc(spec.controller, goal, folder)  # the same controller as the in-process run
+        try:
+            session = run_session(spec, VirtualIrc5Config(egm_port=egm_port, ft_port=ft_port), session_s=seconds)
+            pc = pc_report(proc)
+        finally:
+            stop(proc)
     ref = run_trial(spec)
     mcfg = MetricsConfig()
     goal_xy = (goal[0], goal[1])
@@ -127,7 +152,7 @@ def run_demo(technique: str = "VAF", seconds: float = 10.0, volunteer: int = 0, 
                             goal_xy, mcfg)  # fmt: skip
     m_ref = compute_metrics(ref.log.t_s, ref.log.p_grip, ref.log.f_hand, ref.outcome.t_end_s, ref.outcome.end, goal_xy, mcfg)
     link = session.link
-    lost = (link.sent - pc["received"]) + (pc["sent"] - link.received - link.late)
+    lost = lost_packets(link, pc)
     checks = compare_metrics(m_egm, m_ref)
     return {
         "technique": technique,
@@ -137,7 +162,8 @@ def run_demo(technique: str = "VAF", seconds: float = 10.0, volunteer: int = 0, 
         "packets": {"robot_sent": link.sent, "pc_received": pc["received"], "pc_sent": pc["sent"],
                     "robot_received": link.received, "lost": lost, "late": link.late, "missed": link.missed,
                     "malformed": link.malformed + pc["malformed"], "out_of_order": link.out_of_order + pc["out_of_order"],
-                    "refused": link.refused, "ft_sent": link.ft_sent, "ft_received": pc["ft_received"]},
+                    "stale": pc["stale"], "refused": link.refused, "ft_sent": link.ft_sent,
+                    "ft_received": pc["ft_received"]},
         "round_trip_us": {"median": round(link.round_trip_us_median, 1), "p99": round(link.round_trip_us_p99, 1)},
         "pc_step_us": {"median": round(pc["step_us_median"], 1), "p99": round(pc["step_us_p99"], 1)},
         "max_tracking_rad": link.max_tracking_rad,

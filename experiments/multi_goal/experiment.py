@@ -85,6 +85,16 @@ class MultiGoalExperimentConfig:
             raise ExperimentConfigError("inference.goals_world_m must be empty: every trial draws its own goal set")
         from controller.config import ControllerConfig
 
+        vaf_cfg = ControllerConfig()
+        disc_m = vaf_cfg.safety.cylinder_radius_m + self.inference.column_clearance_m
+        if not self.goal_radius_range_m[0] > disc_m:
+            raise ExperimentConfigError(
+                f"goal_radius_range_m starts at {self.goal_radius_range_m[0]!r} m: it must lie outside the column the "
+                f"inference avoids, safety.cylinder_radius_m + inference.column_clearance_m = {disc_m:g} m")
+        if not self.min_separation_m > 2.0 * vaf_cfg.vaf.goal_radius_m:
+            raise ExperimentConfigError(f"min_separation_m={self.min_separation_m!r} must be more than 2 vaf.goal_radius_m "
+                                        f"= {2.0 * vaf_cfg.vaf.goal_radius_m:g} m: closer goals cannot be told apart")
+
         start = self.p_start_world_m
         geometry.check_safety_limits("p_start_world_m", list(start), start, ControllerConfig().safety, "the VAF preset")
         geometry.check_grip_point("p_start_world_m", list(start), start)
@@ -240,8 +250,8 @@ def controller_config(cfg: MultiGoalExperimentConfig, trial: MultiGoalTrial) -> 
     if trial.technique == "MG-VAF":
         z = cfg.p_start_world_m[2]
         goals = tuple((x, y, z) for x, y in trial.goal_set_xy_m)
-        return dataclasses.replace(ControllerConfig.multi_goal(goals),
-                                   goal_inference=dataclasses.replace(cfg.inference, goals_world_m=goals))
+        settings = {f.name: getattr(cfg.inference, f.name) for f in dataclasses.fields(cfg.inference) if f.name != "goals_world_m"}
+        return ControllerConfig.multi_goal(goals, **settings)  # checked once, with the experiment's own settings
     return ControllerConfig.preset(trial.technique)
 
 
