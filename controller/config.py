@@ -23,7 +23,9 @@ import settings
 from controller import plugins
 from controller.axis_qp import AxisQpConfig
 from controller.errors import ConfigError, check
+from controller.energy_tank import EnergyTankConfig
 from controller.goal_inference import GoalInferenceConfig
+from controller.oscillation_monitor import OscillationConfig
 from controller.joint_refs import JointRefConfig
 from controller.robot_limits import joint_limits
 
@@ -180,6 +182,10 @@ class ControllerConfig:
     qp: AxisQpConfig = field(default_factory=AxisQpConfig)
     joint_refs: JointRefConfig = field(default_factory=JointRefConfig)
     goal_inference: GoalInferenceConfig = field(default_factory=GoalInferenceConfig)  # law "multi_goal" only
+    # stability stages between the law and the filter (both off by default): the online oscillation adaptation,
+    # then the energy tank that refuses the mass increases it cannot pay for
+    oscillation: OscillationConfig = field(default_factory=OscillationConfig)
+    tank: EnergyTankConfig = field(default_factory=EnergyTankConfig)
 
     def __post_init__(self) -> None:
         check.positive("period_s", self.period_s)
@@ -193,6 +199,9 @@ class ControllerConfig:
                 f"of period_s={self.period_s!r}"
             )
         check.less("safety.force_limit_N", self.safety.force_limit_N, "force.range_force_N", self.force.range_force_N)
+        if not self.oscillation.band_hz < nyquist_hz:
+            raise ConfigError(f"oscillation.band_hz={self.oscillation.band_hz!r} must be < the Nyquist frequency "
+                              f"{nyquist_hz:g} Hz of period_s={self.period_s!r}")
         if self.qp.planar != self.admittance.planar:  # the axis QP works in the law's plane: one setting
             object.__setattr__(self, "qp", replace(self.qp, planar=self.admittance.planar))
         for name, value in (("qp.horizon_s", self.qp.horizon_s), ("safety.clock_max_gap_s", self.safety.clock_max_gap_s)):

@@ -55,11 +55,13 @@ from controller.axis_qp import NLP_SOLVERS, AxisQp
 from controller.config import ControllerConfig
 from controller.errors import ControllerError, StateError
 from controller.force import ForcePreprocessor
+from controller.energy_tank import EnergyTank
 from controller.goal_inference import GoalBelief, MultiGoalLaw
+from controller.oscillation_monitor import OscillationMonitor
 from controller.joint_refs import JointReferenceGenerator, JointRefResult
 from controller.kinematics import Kinematics, KinematicState
 from controller.safety import Safety
-from controller.types import HELD, Command, Diagnostics, Fault, LawOutput, LimitFlags, Measurement, StepResult
+from controller.types import HELD, Command, Diagnostics, Fault, LawOutput, LimitFlags, Measurement, StageReport, StepResult
 from controller.vaf import ConstantLaw, ParameterLaw, VariableAdmittanceLaw
 
 _SENSOR_FAULTS = int(Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_STALE | Fault.SENSOR_TIME)
@@ -109,6 +111,8 @@ class AdmittanceController:
             )
             if adm.law == "multi_goal":
                 self._law = _multi_goal_law(config, self._law)
+        self._monitor = OscillationMonitor(config.oscillation, T) if config.oscillation.enabled else None
+        self._tank = EnergyTank(config.tank, T) if config.tank.enabled else None
         self._q_ref: np.ndarray | None = None
         self._goal = np.zeros(3)
         self._t_prev_s = -math.inf
@@ -176,6 +180,10 @@ class AdmittanceController:
         self._safety.reset()
         self._law.reset(kin.p_world_grip, goal)
         self._law_out = self._law.last
+        if self._monitor is not None:
+            self._monitor.reset()
+        if self._tank is not None:
+            self._tank.reset()
 
     def set_goal(self, goal_world: np.ndarray) -> None:
         """A new goal; the new task starts at the current grip position."""
@@ -235,8 +243,16 @@ class AdmittanceController:
         if not (0.0 < law.m_xy_kg < math.inf and 0.0 < law.d_xy_Ns_per_m < math.inf
                 and 0.0 < law.m_z_kg < math.inf and 0.0 < law.d_z_Ns_per_m < math.inf):  # e.g. an injected law
             return self._hold(t_s, Fault.BAD_PARAMETERS)
+        stages = None
+        if self._monitor is not None or self._tank is not None:
+            law, stages = self._stages(law)
         self._law_out = law
+        v_before = self._filter.velocity
         v = self._filter.step(self._f, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
+        if self._tank is not None:
+            f = self._f.tolist()
+            self._tank.fill(f, v_before, v, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
+            stages = stages._replace(tank_J=self._tank.level_J)
         kin_ref = self.kin.compute(self._q_ref)
         safe = self._safety.limit_velocity(
             tuple(kin_ref.p_world_grip.tolist()), v, tuple(kin_ref.p_world_wrist.tolist()),
@@ -252,8 +268,26 @@ class AdmittanceController:
         self._t_last_step_s = t_s
         limits = LimitFlags(safe.speed_capped, safe.workspace_clipped, out.limited, out.status, guarded)
         diag = Diagnostics(t_s=t_s, f_world_N=self._f, v_ref_m_s=out.v_achieved_m_s, p_world_grip=self._p_e, law=law,
-                           faults=Fault.NONE, holding=False, limits=limits)  # fmt: skip
+                           faults=Fault.NONE, holding=False, limits=limits, stages=stages)  # fmt: skip
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
+
+    def _stages(self, law: LawOutput) -> tuple[LawOutput, StageReport]:
+        """The oscillation adaptation (extra damping, m/d kept), then the tank (mass increases it can pay for)."""
+        m_xy, d_xy, m_z, d_z = law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m
+        osc = (math.nan, False, 0, 0.0)
+        if self._monitor is not None:
+            r = self._monitor.update(tuple(self._f.tolist()))
+            m_xy, d_xy = self._monitor.apply(m_xy, d_xy)
+            m_z, d_z = self._monitor.apply(m_z, d_z)
+            osc = (r.index_N, r.tripped, r.trips, r.d_add_Ns_per_m)
+        tank = (math.nan, 0.0, 0)
+        if self._tank is not None:
+            m_xy, m_z = self._tank.admit(self._filter.velocity, m_xy, m_z)
+            t = self._tank.report
+            tank = (t.level_J, t.refused_W, t.refusals)
+        if (m_xy, d_xy, m_z, d_z) != (law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m):
+            law = law._replace(m_xy_kg=m_xy, d_xy_Ns_per_m=d_xy, m_z_kg=m_z, d_z_Ns_per_m=d_z)
+        return law, StageReport(*osc, *tank)
 
     def inject_solver_failure(self, axis_qp: bool = False, joint_refs: bool = False) -> None:
         """Fault injection (tests, `vaf faults`): until called again, every axis-QP and/or joint-reference solve

@@ -71,7 +71,8 @@ class LawOutput(NamedTuple):
     # half-space) [N·s/m]; zeros for a law without an ellipsoid
     d_semi_axes_Ns_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # the multi-goal law (controller/goal_inference.py): the belief in each candidate goal, the committed goal's
-    # index (-1 while free) and when that commitment was made, since the law's reset [s] (nan while free);
+    # index (-1 while free) and when that commitment was made: the law's updates since its reset x the period [s]
+    # (periods the controller held are not counted; nan while free);
     # () / -1 / nan for every other law
     goal_belief: tuple[float, ...] = ()
     committed_goal: int = -1
@@ -101,6 +102,19 @@ class LimitFlags(NamedTuple):
 HELD = LimitFlags()  # a hold: no limit acted, the joint references did not run
 
 
+class StageReport(NamedTuple):
+    """The stability stages of one period (controller/oscillation_monitor.py, controller/energy_tank.py); a stage
+    that is off reports nan / False / 0."""
+
+    osc_index_N: float  # RMS force above the band [N]
+    osc_tripped: bool
+    osc_trips: int  # threshold crossings since reset
+    d_add_Ns_per_m: float  # extra damping of the adaptation [N·s/m]
+    tank_J: float  # the tank's level [J]
+    tank_refused_W: float  # the power of the mass increase the tank refused this period [W]
+    tank_refusals: int  # periods with a refusal since reset
+
+
 class Diagnostics(NamedTuple):
     """What the controller did in one period (cheap to build; log it every period)."""
 
@@ -112,6 +126,7 @@ class Diagnostics(NamedTuple):
     faults: Fault
     holding: bool  # True: zero-velocity hold at the current reference
     limits: LimitFlags
+    stages: StageReport | None = None  # the stability stages' report (None: a hold, or both stages off)
 
 
 class StepResult(NamedTuple):

@@ -8,6 +8,15 @@ that ended the loop), the columns of `SCHEMA` (name, unit, meaning), then, for a
 how it ended and the goal, so a log can be analysed on its own. The file is written atomically (a temporary file,
 then a rename): an interrupted run never leaves half a log.
 
+The stability stages (controller/oscillation_monitor.py, controller/energy_tank.py; Diagnostics.stages, a
+`StageReport`) are the columns `osc_index_N`, `osc_tripped`, `osc_trips`, `d_add_Ns_per_m`, `tank_J`,
+`tank_refused_W` and `tank_refusals`, in every log whatever the configuration (so every log has the same
+`COLUMNS`). A period with a report holds its values (a stage that is off while the other is on reports nan / False
+/ 0 itself). A period without one (both stages off, or a hold) has nan in the four float columns, False in
+`osc_tripped`, and in the two counts the last report's value (0 before the first): the counts do not drop to 0 in a
+hold, so between controller resets `np.diff(log.column("tank_refusals")) > 0` marks exactly the periods with a
+refusal (and `osc_trips` the threshold crossings).
+
     from experiments import logs
     log = logs.read("results/campaign/logs/v003_VAF_r0.parquet")   # or logs.read("results/campaign", "v003_VAF_r0")
     log.column("t_s"), log.column("d_xy_Ns_per_m"), log.meta["end"]
@@ -78,6 +87,21 @@ SCHEMA: tuple[tuple[str, str, str], ...] = (
     ("speed_guarded", "-", "the final check scaled the joint step down"),
     ("committed_goal", "-", "the multi-goal law's committed goal, an index into goal_inference.goals_world_m "
      "(-1: free, and always for any other law)"),
+    # the stability stages (controller.types.StageReport; oscillation.enabled, tank.enabled): every log has them; a
+    # period without a report (both stages off, or a hold) has nan / False, and the last report's counts (0 before any)
+    ("osc_index_N", "N", "the oscillation monitor's index: RMS preprocessed force above oscillation.band_hz "
+     "(nan: the stage off, or no report)"),
+    ("osc_tripped", "-", "the index is above oscillation.threshold_N (with hysteresis; False: the stage off, or no "
+     "report)"),
+    ("osc_trips", "-", "the index's threshold crossings since the controller's reset (0: the stage off; no report: the "
+     "last report's)"),
+    ("d_add_Ns_per_m", "N·s/m", "the oscillation adaptation's extra damping, included in d_xy and d_z (0: the stage "
+     "off and the tank on; nan: no report)"),
+    ("tank_J", "J", "the energy tank's level after the period (nan: the stage off, or no report)"),
+    ("tank_refused_W", "W", "the power of the mass increase the tank refused this period (0: none, or the stage off "
+     "and the oscillation stage on; nan: no report)"),
+    ("tank_refusals", "-", "periods in which the tank refused a mass increase, since the controller's reset (0: the "
+     "stage off; no report: the last report's)"),
 )
 COLUMNS = tuple(name for name, _, _ in SCHEMA)  # the columns every log has, in this order
 BELIEF_PREFIX = "belief_g"
@@ -87,8 +111,8 @@ VARIABLE_SCHEMA: tuple[tuple[str, str, str], ...] = (
      "goal_inference.goals_world_m); the K columns sum to 1; only in a multi-goal trial's log"),
 )
 _STRINGS = {"operator_phase", "qp_status", "qp_active", "faults", "joint_refs_status"}
-_BOOLS = {"holding", "speed_capped", "workspace_clipped", "joint_limited", "speed_guarded"}
-_INTS = {"faults_bits", "committed_goal"}
+_BOOLS = {"holding", "speed_capped", "workspace_clipped", "joint_limited", "speed_guarded", "osc_tripped"}
+_INTS = {"faults_bits", "committed_goal", "osc_trips", "tank_refusals"}
 
 
 def belief_columns(k: int) -> tuple[str, ...]:
@@ -105,6 +129,7 @@ class LogRecorder:
         self._rows: list[tuple] = []
         self._beliefs: list[tuple[float, ...]] = []  # one per row: LawOutput.goal_belief (() for any other law)
         self._t0_s: float | None = None
+        self._counts = (0, 0)  # (osc_trips, tank_refusals) of the last stage report: a period without one keeps them
 
     def before_period(self, k: int, t_s: float) -> None:
         pass
@@ -129,9 +154,19 @@ class LogRecorder:
             *law.v1, law.s_bar, law.c, law.qp_status, ",".join(law.qp_active), law.qp_solve_us,
             fault_names(d.faults) if d.faults else "", int(d.faults), bool(d.holding), lim.speed_capped,
             lim.workspace_clipped, lim.joint_limited, lim.joint_refs_status, lim.speed_guarded,
-            int(getattr(law, "committed_goal", -1)),
+            int(getattr(law, "committed_goal", -1)), *self._stages(getattr(d, "stages", None)),
         ))  # fmt: skip
         self._beliefs.append(tuple(getattr(law, "goal_belief", ())))
+
+    def _stages(self, r: Any) -> tuple[float, bool, int, float, float, float, int]:
+        """The stage columns of one period (SCHEMA's osc_index_N .. tank_refusals) from its StageReport `r` (None:
+        both stages off, or a hold: nan / False, and the last report's counts)."""
+        if r is None:
+            trips, refusals = self._counts
+            return math.nan, False, trips, math.nan, math.nan, math.nan, refusals
+        self._counts = (int(r.osc_trips), int(r.tank_refusals))
+        return (float(r.osc_index_N), bool(r.osc_tripped), int(r.osc_trips), float(r.d_add_Ns_per_m), float(r.tank_J),
+                float(r.tank_refused_W), int(r.tank_refusals))
 
     def table(self, meta: Mapping[str, Any] | None = None) -> Any:
         """The rows as a pyarrow Table with `SCHEMA`'s columns (units and meanings in the field metadata), then the

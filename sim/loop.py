@@ -73,6 +73,8 @@ def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = (), stop: Callable[[], str] 
         return outcome
     watchers = [h.after_hands_off for h in hooks if hasattr(h, "after_hands_off")]
     tail_fault = loop.hands_off_check(loop.limits.hands_off_check_s, watchers)
+    if not tail_fault and stop is not None:
+        tail_fault = stop()  # e.g. the link stalled during the hands-off check
     return outcome._replace(end=End.FAULT, fault=tail_fault) if tail_fault else outcome
 
 

@@ -10,7 +10,10 @@ as static data:
 - the styles of the time series, and the controller's configuration as a text document;
 - the multi-goal law (`admittance.law = "multi_goal"`, controller/goal_inference.py) only: its candidate goals
   (`goal_inference.goals_world_m`) as vertical lines like the goal's, in a neutral grey, labelled, under
-  `world/task/candidates/g<i>` (the task's own goal line stays: it is the operator's goal, the law's is inferred).
+  `world/task/candidates/g<i>` (the task's own goal line stays: it is the operator's goal, the law's is inferred);
+- the stability stages (`oscillation.enabled`, `tank.enabled`; controller/oscillation_monitor.py,
+  controller/energy_tank.py) only: the styles of the enabled stage's series (OSC_SERIES, TANK_SERIES); a
+  recording of a controller with both stages off has none of what this module logs for them.
 Every `every_k` periods, on the single timeline "sim_time" (seconds since the loop started):
 - each robot body's pose (`Transform3D`), from forward kinematics of the measured joint angles;
 - the handle's path (one segment per sample; the blueprint shows all segments up to the time cursor);
@@ -39,6 +42,12 @@ Every `every_k` periods, on the single timeline "sim_time" (seconds since the lo
   - goal inference (multi-goal law only, not in SCALAR_SERIES): the belief in each candidate goal
     `law/belief/g<i>` (LawOutput.goal_belief; they sum to 1) and the committed goal's index `law/committed_goal`
     (-1 while free), in the law tab of `blueprint(multi_goal=True)`;
+  - stability stages (only a stage the controller enables, not in SCALAR_SERIES; Diagnostics.stages, a
+    StageReport; a hold reports none, and has no sample): the oscillation stage's index `stages/osc_index_N`, its
+    threshold `stages/osc_threshold_N` (oscillation.threshold_N: a constant line beside the index), the extra
+    damping `stages/d_add_Ns_per_m` (already in d_xy, d_z) and `stages/osc_tripped` (0/1) (OSC_SERIES); the energy
+    tank's level `stages/tank_J` and the power of the mass increase it refused `stages/tank_refused_W` (TANK_SERIES);
+    in the STABILITY_TAB of `blueprint(stages=True)`;
 - the multi-goal law's belief in 3D, `world/task/belief`: one point per candidate goal at the start's height, its
   colour from grey (belief 0) to red (belief 1) and its radius growing with the belief (BELIEF_RADIUS_M), labelled
   with the belief; the committed goal's point is gold and larger;
@@ -48,16 +57,25 @@ Every `every_k` periods, on the single timeline "sim_time" (seconds since the lo
   `hold` (a hold started or ended), `limits` (a limit started acting, or the joint references failed),
   `operator_phase` (the operator's phase changed), `outcome` (the trial's end), `session` (`vaf
   interactive`: `set_controller` when the technique is switched, `set_goal` when the goal moves) and
-  `goal_inference` (multi-goal law: "committed to goal i" and "de-committed from goal i", with the belief).
+  `goal_inference` (multi-goal law: "committed to goal i" and "de-committed from goal i", with the belief) and
+  `stages` (the stability stages, from the periods that have a StageReport; holds are skipped): "oscillation index
+  crossed the threshold (index x N >= threshold N): +damping ..." (WARN) at each period StageReport.osc_trips
+  rises, "oscillation cleared ..." (INFO) when osc_tripped falls back to False, and the tank's refusals (INFO),
+  rate-limited to one event per REFUSAL_EVENT_INTERVAL_S: a refusal after a quiet interval is logged at its period,
+  "tank refused a mass increase (p W)"; the refusals within the interval after an event are summarised once it has
+  passed, "tank refused a mass increase in n periods since t s (at most p W)", at the first period with a report
+  after it (or at the last of them when the trial ends): the events' counts add up to StageReport.tank_refusals.
 The poses and positions rerun stores are float32. `blueprint` lays the recording out with one tab per
 controller stage beside the 3D cell (`blueprint(multi_goal=True)`, which `record_trial` uses for a multi-goal
-trial, adds the belief and the committed goal to the law tab).
+trial, adds the belief and the committed goal to the law tab; `blueprint(stages=True)`, which it uses when a
+stability stage is on (`stages_enabled`), adds the STABILITY_TAB after the law's: the stages' series and events).
 
 Streaming: `open_stream` tees a recording to a file and/or to rerun viewers (gRPC, `viewer_url`); with
 `batch_s` the recorder sends what it kept every batch_s of simulated time instead of once at the end, so a
 viewer shows the trial as it runs. `merge_recordings` puts several recordings into one, each under its own
 entity-path prefix, to compare them side by side on one timeline (`vaf view A.rrd B.rrd`); a merged multi-goal
-recording (one with `law/belief/`) gets the belief plots in its law tab.
+recording (one with `law/belief/`, `records_belief`) gets the belief plots in its law tab, and one with a stability
+stage (one with `stages/`, `records_stages`) its STABILITY_TAB.
 """
 
 from __future__ import annotations
@@ -191,10 +209,33 @@ SCALAR_SERIES = SERIES + FORCE_SERIES + LAW_SERIES + FILTER_SERIES + SAFETY_SERI
 _SCALAR_INDEX = {entity: i for i, (entity, _, _) in enumerate(SCALAR_SERIES)}
 EVENT_ENTITIES = (
     "log/qp_status", "log/qp_active", "log/faults", "log/hold", "log/limits", "log/operator_phase", "log/session",
-    "log/goal_inference",
+    "log/goal_inference", "log/stages",
 )
 BELIEF_SERIES_PREFIX = "law/belief"  # multi-goal law: law/belief/g<i>, one series per candidate goal
 COMMITTED_SERIES = "law/committed_goal"  # multi-goal law: the committed goal's index, -1 while free
+
+
+# The stability stages (controller/oscillation_monitor.py, controller/energy_tank.py; Diagnostics.stages), only for a
+# stage the controller's config enables (not in SCALAR_SERIES): (entity, name, colour).
+STAGE_SERIES_PREFIX = "stages"
+OSC_SERIES = (
+    ("stages/osc_index_N", "oscillation index [N]", (214, 39, 40)),
+    ("stages/osc_threshold_N", "oscillation threshold [N] (oscillation.threshold_N)", _pale((214, 39, 40))),
+    ("stages/d_add_Ns_per_m", "extra damping d_add [N·s/m]", (148, 103, 189)),
+    ("stages/osc_tripped", "oscillation tripped (0/1)", (255, 127, 14)),
+)
+TANK_SERIES = (
+    ("stages/tank_J", "tank level [J]", (44, 160, 44)),
+    ("stages/tank_refused_W", "tank refused power [W]", (140, 86, 75)),
+)
+STAGE_EVENTS = "log/stages"
+REFUSAL_EVENT_INTERVAL_S = 0.5  # at most one tank-refusal event per 0.5 s: the ones between are summarised
+STABILITY_TAB = "Stability"  # the blueprint's tab of the stability stages (blueprint(stages=True)), after the law's
+
+
+def stages_enabled(controller: ControllerConfig) -> bool:
+    """Does `controller` run a stability stage (oscillation.enabled or tank.enabled)?"""
+    return bool(controller.oscillation.enabled or controller.tank.enabled)
 
 
 def belief_series(k: int) -> tuple[tuple[str, str, tuple[int, int, int]], ...]:
@@ -300,9 +341,10 @@ def _plot(prefix: str, name: str, *entities: str, y_range: tuple[float, float] |
     )
 
 
-def _stages(prefix: str, multi_goal: bool = False) -> list[rrb.Container]:
+def _stages(prefix: str, multi_goal: bool = False, stability: bool = False) -> list[rrb.Container]:
     """One container per controller stage (STAGES), each with that stage's time series; multi_goal: the law tab
-    also shows the goal inference's belief and committed goal (a recording of the multi-goal law)."""
+    also shows the goal inference's belief and committed goal (a recording of the multi-goal law); stability: a
+    STABILITY_TAB after the law's with the stability stages' series and events (a recording with a stage on)."""
 
     def plot(name: str, *entities: str, y_range: tuple[float, float] | None = None) -> rrb.TimeSeriesView:
         return _plot(prefix, name, *entities, y_range=y_range)
@@ -330,6 +372,15 @@ def _stages(prefix: str, multi_goal: bool = False) -> list[rrb.Container]:
         *inference,
         name="Law",
     )
+    stages = [rrb.Vertical(
+        plot("oscillation index [N]; threshold pale", "stages/osc_index_N", "stages/osc_threshold_N"),
+        plot("extra damping d_add [N·s/m]", "stages/d_add_Ns_per_m"),
+        plot("oscillation tripped (0/1)", "stages/osc_tripped", y_range=flag),
+        plot("tank level [J]", "stages/tank_J"),
+        plot("tank refused power [W]", "stages/tank_refused_W"),
+        rrb.TextLogView(origin=prefix or "/", contents=[_entity(prefix, STAGE_EVENTS)], name="Stage events"),
+        name=STABILITY_TAB,
+    )] if stability else []
     filt = rrb.Vertical(
         plot("v_ref [m/s] (world); measured pale", "filter/v_ref_m_s", "filter/v_grip_m_s"),
         plot("speed [m/s]: |v_ref|, grip, planned", "filter/v_ref_speed_m_s", "plots/grip_speed_m_s",
@@ -352,7 +403,7 @@ def _stages(prefix: str, multi_goal: bool = False) -> list[rrb.Container]:
                    for j in range(1, N_JOINTS + 1)), grid_columns=3, name="speeds"),
         name="Joints",
     )
-    return [force, law, filt, safety, joints]
+    return [force, law, *stages, filt, safety, joints]
 
 
 def _cell(prefix: str, name: str) -> rrb.Spatial3DView:
@@ -369,7 +420,7 @@ def _cell(prefix: str, name: str) -> rrb.Spatial3DView:
 
 
 def blueprint(play_state: str = "playing", prefixes: Sequence[str] = ("",), labels: Sequence[str] = (),
-              multi_goal: bool | Sequence[bool] = False) -> rrb.Blueprint:
+              multi_goal: bool | Sequence[bool] = False, stages: bool | Sequence[bool] = False) -> rrb.Blueprint:
     """The layout a recording opens on: the cell in 3D beside one tab per controller stage (STAGES: force
     preprocessing, law, filter, safety, joint references; DEFAULT_STAGE in front) and the event log.
 
@@ -378,6 +429,8 @@ def blueprint(play_state: str = "playing", prefixes: Sequence[str] = ("",), labe
     `merge_recordings` put side by side, one column each (cell, stages, events), titled by `labels`.
     multi_goal: the recording is of the multi-goal law (its law tab shows the belief and the committed goal);
     one bool for every prefix, or one per prefix.
+    stages: the recording has a stability stage on (a STABILITY_TAB after the law's shows the stages' series and
+    events); one bool for every prefix, or one per prefix.
     """
     if not prefixes:
         raise SimConfigError("prefixes=() must name at least one recording ('' for a plain one)")
@@ -387,29 +440,35 @@ def blueprint(play_state: str = "playing", prefixes: Sequence[str] = ("",), labe
     if labels and len(labels) != len(prefixes):
         raise SimConfigError(f"labels={tuple(labels)!r} must name each of the {len(prefixes)} prefixes")
     labels = tuple(labels) or tuple(p.lstrip("/") for p in prefixes)
-    if isinstance(multi_goal, bool):
-        multi_goal = (multi_goal,) * len(prefixes)
-    elif len(multi_goal) != len(prefixes):
-        raise SimConfigError(f"multi_goal={tuple(multi_goal)!r} must be one bool, or one per prefix ({len(prefixes)})")
-    active = STAGES.index(DEFAULT_STAGE)
+    multi_goal, stages = _per_prefix("multi_goal", multi_goal, prefixes), _per_prefix("stages", stages, prefixes)
+    active = STAGES.index(DEFAULT_STAGE)  # the stability tab comes after the law's: the index stays
     if len(prefixes) == 1:
         prefix = prefixes[0]
-        stages = rrb.Tabs(*_stages(prefix, bool(multi_goal[0])), active_tab=active)
+        tabs = rrb.Tabs(*_stages(prefix, multi_goal[0], stages[0]), active_tab=active)
         events = rrb.TextLogView(origin=_entity(prefix, "log"), name="Events")
         name = f"Cell: {labels[0]}" if prefix else "Cell"
-        layout = rrb.Horizontal(_cell(prefix, name), rrb.Vertical(stages, events, row_shares=[4, 1]), column_shares=[3, 2])
+        layout = rrb.Horizontal(_cell(prefix, name), rrb.Vertical(tabs, events, row_shares=[4, 1]), column_shares=[3, 2])
     else:
         layout = rrb.Horizontal(*(
-            rrb.Vertical(_cell(prefix, f"Cell: {label}"), rrb.Tabs(*_stages(prefix, bool(mg)), active_tab=active),
+            rrb.Vertical(_cell(prefix, f"Cell: {label}"), rrb.Tabs(*_stages(prefix, mg, st), active_tab=active),
                          rrb.TextLogView(origin=_entity(prefix, "log"), name=f"Events: {label}"),
                          row_shares=[2, 4, 1], name=label)
-            for prefix, label, mg in zip(prefixes, labels, multi_goal)
+            for prefix, label, mg, st in zip(prefixes, labels, multi_goal, stages)
         ))  # fmt: skip
     return rrb.Blueprint(
         layout,
         rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state=play_state),
         collapse_panels=True,
     )
+
+
+def _per_prefix(name: str, value: bool | Sequence[bool], prefixes: Sequence[str]) -> tuple[bool, ...]:
+    """A blueprint flag as one bool per prefix (one bool for all of them, or one per prefix)."""
+    if isinstance(value, bool):
+        return (value,) * len(prefixes)
+    if len(value) != len(prefixes):
+        raise SimConfigError(f"{name}={tuple(value)!r} must be one bool, or one per prefix ({len(prefixes)})")
+    return tuple(bool(v) for v in value)
 
 
 class _LawSample(NamedTuple):
@@ -437,6 +496,9 @@ class _Sample(NamedTuple):
     law: _LawSample | None
     belief: tuple[float, ...] = ()  # the multi-goal law's belief in each candidate goal (LawOutput.goal_belief)
     committed_goal: int = -1  # its committed goal, -1 while free
+    # the stability stages (OSC_SERIES, TANK_SERIES order), None: the stage is off, or no report (a hold)
+    osc: tuple[float, float, float, float] | None = None  # index, threshold, d_add, tripped (0/1)
+    tank: tuple[float, float] | None = None  # level, refused power
 
 
 class _Event(NamedTuple):
@@ -459,6 +521,20 @@ class _EventState(NamedTuple):
     joint_refs_status: str | None = None
     phase: str | None = None
     committed_goal: int = -1  # the multi-goal law's committed goal (-1: free, or another law)
+
+
+class _StageEvents:
+    """What the stability stages' last report said, to log their events (STAGE_EVENTS), and the tank refusals not
+    reported yet (at most one refusal event per REFUSAL_EVENT_INTERVAL_S)."""
+
+    __slots__ = ("trips", "tripped", "refusals", "t_event_s", "pending", "pending_W", "t_pending_s")
+
+    def __init__(self) -> None:
+        self.trips, self.tripped, self.refusals = 0, False, 0  # of the last report
+        self.t_event_s: float | None = None  # time of the last refusal event
+        self.pending = 0  # refusal periods since then, not reported yet
+        self.pending_W = 0.0  # the largest refused power among them [W]
+        self.t_pending_s = math.nan  # the last of them
 
 
 class RerunRecorder:
@@ -504,6 +580,8 @@ class RerunRecorder:
         self._t_sent_s = 0.0  # time of the last batch sent (batch_s)
         self._last_grip: tuple[float, np.ndarray] | None = None  # (t, p) of the last sample sent: the path goes on
         self._vaf_styles = False
+        self._stage_styles: set[str] = set()  # "oscillation", "tank": the stages whose series styles were logged
+        self._stage_events = _StageEvents()
         self._log_static(task)
 
     def body_entity(self, body_id: int) -> str:
@@ -565,7 +643,8 @@ class RerunRecorder:
 
     def _log_controller(self) -> None:
         """The controller's configuration, the styles of the VAF's geometry the first time it is a VAF (or the
-        multi-goal law, which guides with it once committed), and the multi-goal law's candidate goals."""
+        multi-goal law, which guides with it once committed), the multi-goal law's candidate goals, and the styles
+        of a stability stage's series the first time it is enabled."""
         s = self.stream
         if self._goals is not None:
             self._log_candidates()
@@ -579,6 +658,12 @@ class RerunRecorder:
             for entity, style in styles:
                 s.log(entity, style, static=True)
             self._vaf_styles = True
+        for stage, on, series in (("oscillation", self._cfg.oscillation.enabled, OSC_SERIES),
+                                  ("tank", self._cfg.tank.enabled, TANK_SERIES)):
+            if on and stage not in self._stage_styles:
+                for entity, name, color in series:
+                    s.log(entity, rr.SeriesLines(colors=color, names=name, widths=1.5), static=True)
+                self._stage_styles.add(stage)
         s.log("info/controller_config", rr.TextDocument(self._cfg.dumps(), media_type="text/plain"), static=True)
 
     def set_controller(self, controller: ControllerConfig, t_s: float, name: str = "") -> None:
@@ -661,6 +746,45 @@ class RerunRecorder:
                 ev.append(_Event(t_s, "log/goal_inference",
                                  f"committed to goal {committed} (belief {belief[committed]:.3f})", "INFO"))
         self._state = _EventState(law.qp_status, active, faults, holding, acting, status, phase, committed)
+        stages = getattr(diag, "stages", None)
+        if stages is not None:  # a hold (or both stages off) reports none: nothing to compare
+            self._log_stage_events(stages, t_s)
+
+    def _log_stage_events(self, r: Any, t_s: float) -> None:
+        """The stability stages' events (module docstring) from this period's StageReport `r`."""
+        st, ev = self._stage_events, self._events
+        trips, refusals = int(r.osc_trips), int(r.tank_refusals)
+        # a count below the last one: the controller was reset (or replaced), and counts from 0 again
+        if (trips - st.trips if trips >= st.trips else trips) > 0:
+            ev.append(_Event(t_s, STAGE_EVENTS, f"oscillation index crossed the threshold (index {r.osc_index_N:.2f} N "
+                             f">= {self._cfg.oscillation.threshold_N:g} N): +damping (d_add {r.d_add_Ns_per_m:.1f} "
+                             "N·s/m, rising)", "WARN"))
+        if st.tripped and not r.osc_tripped:
+            osc = self._cfg.oscillation
+            ev.append(_Event(t_s, STAGE_EVENTS, f"oscillation cleared (index {r.osc_index_N:.2f} N < "
+                             f"{osc.release_ratio * osc.threshold_N:g} N): d_add {r.d_add_Ns_per_m:.1f} N·s/m relaxes",
+                             "INFO"))
+        new = refusals - st.refusals if refusals >= st.refusals else refusals
+        if new > 0:
+            st.pending += new
+            st.pending_W = max(st.pending_W, float(r.tank_refused_W))
+            st.t_pending_s = t_s
+        if st.pending and (st.t_event_s is None or t_s - st.t_event_s >= REFUSAL_EVENT_INTERVAL_S - 1e-9):
+            self._refusal_event(t_s, float(r.tank_refused_W) if new > 0 else None)
+        st.trips, st.tripped, st.refusals = trips, bool(r.osc_tripped), refusals
+
+    def _refusal_event(self, t_s: float, refused_W: float | None) -> None:
+        """Report the pending tank refusals at t_s: one refusal this very period (`refused_W` its power) as itself,
+        otherwise as a count since the last refusal event."""
+        st = self._stage_events
+        if st.pending == 1 and refused_W is not None:
+            text = f"tank refused a mass increase ({refused_W:.3g} W)"
+        else:
+            since = f" since {st.t_event_s:.3f} s" if st.t_event_s is not None else ""
+            periods = f"{st.pending} period" + ("s" if st.pending != 1 else "")
+            text = f"tank refused a mass increase in {periods}{since} (at most {st.pending_W:.3g} W)"
+        self._events.append(_Event(t_s, STAGE_EVENTS, text, "INFO"))
+        st.t_event_s, st.pending, st.pending_W = t_s, 0, 0.0
 
     def _sample(self, rec: PeriodRecord) -> _Sample:
         diag, out = rec.step.diag, rec.operator
@@ -673,6 +797,14 @@ class RerunRecorder:
         scalars = self._scalars(rec, f)
         p_law = np.array(diag.p_world_grip, dtype=float)
         half, quat, law = self._law(p_law, diag)
+        osc = tank = None
+        r = getattr(diag, "stages", None)
+        if r is not None:
+            if self._cfg.oscillation.enabled:
+                osc = (float(r.osc_index_N), float(self._cfg.oscillation.threshold_N), float(r.d_add_Ns_per_m),
+                       float(bool(r.osc_tripped)))
+            if self._cfg.tank.enabled:
+                tank = (float(r.tank_J), float(r.tank_refused_W))
         return _Sample(
             rec.t_s - self._t0_s,
             d.xpos[bodies].copy(),
@@ -687,6 +819,8 @@ class RerunRecorder:
             law,
             tuple(float(b) for b in diag.law.goal_belief),
             int(diag.law.committed_goal),
+            osc,
+            tank,
         )
 
     @staticmethod
@@ -804,6 +938,7 @@ class RerunRecorder:
             s.send_columns("world/law/damping", time, damping)
             self._write_law(rows, t, p_law)
             self._write_belief(rows, t)
+            self._write_stages(rows, t)
             scalars = np.array([r.scalars for r in rows])
             for i, (entity, _, _) in enumerate(SCALAR_SERIES):
                 column = scalars[:, i]
@@ -814,6 +949,10 @@ class RerunRecorder:
                     s.send_columns(entity, [rr.TimeColumn(TIMELINE, duration=t[there])],
                                    rr.Scalars.columns(scalars=column[there]))
         if outcome is not None:
+            if self._stage_events.pending:  # tank refusals the rate limit held back: reported at the last of them
+                self._refusal_event(self._stage_events.t_pending_s, None)
+                self._send_events(self._events)
+                self._events = []
             what = f"fault: {outcome.fault}" if outcome.end == End.FAULT else outcome.end
             s.send_columns(
                 "log/outcome",
@@ -830,6 +969,17 @@ class RerunRecorder:
         for entity, lines in by_entity.items():
             self.stream.send_columns(entity, [rr.TimeColumn(TIMELINE, duration=[e.t_s for e in lines])],
                                      rr.TextLog.columns(text=[e.text for e in lines], level=[e.level for e in lines]))
+
+    def _write_stages(self, rows: Sequence[_Sample], t: np.ndarray) -> None:
+        """The stability stages' series (OSC_SERIES, TANK_SERIES) at the samples that have them."""
+        for field, series in (("osc", OSC_SERIES), ("tank", TANK_SERIES)):
+            idx = [i for i, r in enumerate(rows) if getattr(r, field) is not None]
+            if not idx:
+                continue
+            values = np.array([getattr(rows[i], field) for i in idx], dtype=float)
+            time = [rr.TimeColumn(TIMELINE, duration=t[idx])]
+            for k, (entity, _, _) in enumerate(series):
+                self.stream.send_columns(entity, time, rr.Scalars.columns(scalars=values[:, k]))
 
     def _write_belief(self, rows: Sequence[_Sample], t: np.ndarray) -> None:
         """The multi-goal law's belief: one series per goal, the committed goal, and the goals' points coloured
@@ -915,19 +1065,20 @@ def viewer_host_port(url: str) -> tuple[str, int]:
 
 
 def open_stream(path: str | Path | None = None, urls: Sequence[str] = (), name: str = "",
-                multi_goal: bool = False) -> rr.RecordingStream:
-    """A new recording (its own recording id) that opens on `blueprint(multi_goal=multi_goal)`, written to `path`
-    (.rrd) and/or streamed to the rerun viewers at `urls` (`viewer_url`); `name` is the recording's name in the
-    viewer; multi_goal: a recording of the multi-goal law (the law tab shows the goal inference)."""
+                multi_goal: bool = False, stages: bool = False) -> rr.RecordingStream:
+    """A new recording (its own recording id) that opens on `blueprint(multi_goal=multi_goal, stages=stages)`,
+    written to `path` (.rrd) and/or streamed to the rerun viewers at `urls` (`viewer_url`); `name` is the
+    recording's name in the viewer; multi_goal: a recording of the multi-goal law (the law tab shows the goal
+    inference); stages: a recording with a stability stage on (`stages_enabled`: the STABILITY_TAB)."""
     urls = tuple(viewer_url(u) for u in urls)
     if path is None and not urls:
         raise SimConfigError("open_stream needs a file path or at least one viewer url")
     stream = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     if not urls:
-        stream.save(Path(path), default_blueprint=blueprint(multi_goal=multi_goal))
+        stream.save(Path(path), default_blueprint=blueprint(multi_goal=multi_goal, stages=stages))
     else:
         sinks = ([rr.FileSink(Path(path))] if path is not None else []) + [rr.GrpcSink(u) for u in urls]
-        stream.set_sinks(*sinks, default_blueprint=blueprint(multi_goal=multi_goal))
+        stream.set_sinks(*sinks, default_blueprint=blueprint(multi_goal=multi_goal, stages=stages))
     if name:
         stream.send_recording_name(name)
     return stream
@@ -950,7 +1101,8 @@ def record_trial(
     """Run one trial with a `RerunRecorder`: save the recording (with its blueprint) to `path` (.rrd; None:
     no file) and/or stream it live to the viewers at `urls` (`viewer_url`), in batches of LIVE_BATCH_S of
     simulated time. `hooks`: more sim.loop hooks to run the trial with (e.g. a per-period log)."""
-    stream = open_stream(path, urls, name, multi_goal=spec.controller.admittance.law == "multi_goal")
+    stream = open_stream(path, urls, name, multi_goal=spec.controller.admittance.law == "multi_goal",
+                         stages=stages_enabled(spec.controller))
     recorder = RerunRecorder(stream, spec.controller, spec.task, every_k, batch_s=LIVE_BATCH_S if urls else None)
     outcome = None
     try:
@@ -984,6 +1136,16 @@ def _holds_belief(chunks: Any) -> bool:
     return any(c.entity_path.startswith(f"/{BELIEF_SERIES_PREFIX}/") for c in chunks)
 
 
+def records_stages(path: str | Path) -> bool:
+    """Does the recording at `path` hold a stability stage's series (`stages/`)? Its blueprint then needs
+    `blueprint(stages=True)` (the STABILITY_TAB)."""
+    return _holds_stages(RrdReader(path).stream())
+
+
+def _holds_stages(chunks: Any) -> bool:
+    return any(c.entity_path.startswith(f"/{STAGE_SERIES_PREFIX}/") for c in chunks)
+
+
 def merge_recordings(paths: Sequence[str | Path], out: str | Path,
                      play_state: str = "playing") -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Write the recordings at `paths` into one recording at `out` (.rrd), each under its own entity-path prefix
@@ -1006,6 +1168,7 @@ def merge_recordings(paths: Sequence[str | Path], out: str | Path,
         prefixes.append(prefix)
     labels: list[str] = []
     multi_goal: list[bool] = []  # a recording of the multi-goal law: its law tab shows the belief
+    stages: list[bool] = []  # a recording with a stability stage: its STABILITY_TAB
     chunks = []
     for prefix, p in zip(prefixes, paths):
         try:
@@ -1013,11 +1176,12 @@ def merge_recordings(paths: Sequence[str | Path], out: str | Path,
             own = [c for c in RrdReader(p).stream()
                    if not c.entity_path.startswith("/__")]  # recording properties: one set, the merged one's
             multi_goal.append(_holds_belief(own))
+            stages.append(_holds_stages(own))
             chunks.extend(c.with_entity_path(prefix + c.entity_path) for c in own)
         except (OSError, ValueError, RuntimeError) as exc:
             raise SimConfigError(f"recording {str(p)!r} cannot be read ({exc})") from None
     stream = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
-    stream.save(Path(out), default_blueprint=blueprint(play_state, prefixes, labels, multi_goal))
+    stream.save(Path(out), default_blueprint=blueprint(play_state, prefixes, labels, multi_goal, stages))
     stream.send_recording_name(" | ".join(labels))
     stream.send_chunks(chunks)
     close_stream(stream)

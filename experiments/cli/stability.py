@@ -42,6 +42,7 @@ from experiments.stability.compare import (
 from experiments.stability.sweep import (
     PERIOD_S,
     QUICK,
+    STAGES,
     Recommendation,
     StabilityConfig,
     StabilityRow,
@@ -57,6 +58,7 @@ HELP = "sweep virtual mass/damping, arm stiffness and plant delay with a stiff-a
 DEFAULT_OUT = Path("results/stability")
 DEFAULT_QUICK_OUT = Path("results/stability_quick")
 CSV_FILE, JSON_FILE, MAP_FILE, SUMMARY_FILE = "stability.csv", "stability.json", "stability_map.png", "summary.md"
+STAGES_SUMMARY_FILE = "stages.md"
 METHODS = ("linear", "sim", "both")
 
 
@@ -71,10 +73,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plant reference delays to sweep, in 4 ms periods (default 3 6 10; --quick 3 6)")
     parser.add_argument("--seed", type=int_in(0, 2**63 - 1), metavar="S", help="seed of the volunteer and the trials (default 1)")
     add_save_logs_argument(parser)
+    parser.add_argument("--stages", type=stage_list, metavar="S[,S...]",
+                        help="run the simulated sweep once per stability-stage configuration, each in DIR/<stage>: "
+                             f"{', '.join(STAGES)} (e.g. none,tank,adaptive,both); DIR/stability.json then holds the "
+                             "minima per stage (simulation only: the linear model has no stages)")
+    parser.add_argument("--campaign", action="store_true",
+                        help="with --stages: also the known-goal campaign with the VAF at the thesis's minima and at the "
+                             "recommended ones (the 'none' stage's), with each stage (DIR/campaign; "
+                             "experiments/stability/stage_campaign.py)")
+    parser.add_argument("--campaign-volunteers", type=int_in(1, 1000), default=10, metavar="N",
+                        help="volunteers of the --campaign (default 10)")
+    parser.add_argument("--campaign-reps", type=int_in(1, 100), default=5, metavar="R",
+                        help="repetitions of the --campaign (default 5)")
     parser.add_argument("--method", choices=METHODS, default="both",
                         help="sim: simulate every grid point; linear: the linearised loop's modes (about a minute for the full grid); "
                              "both (default): both, and where they disagree")
     add_execution_arguments(parser)
+
+
+def stage_list(text: str) -> tuple[str, ...]:
+    """argparse type: a comma-separated list of STAGES without repeats."""
+    names = tuple(part.strip() for part in text.split(","))
+    bad = [n for n in names if n not in STAGES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"{text!r}: unknown stage(s) {', '.join(map(repr, bad))}; valid: {', '.join(STAGES)}")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"{text!r} repeats a stage")
+    return names
 
 
 def config_from_args(args: argparse.Namespace) -> StabilityConfig:
@@ -104,6 +129,58 @@ def linear_report(cfg: StabilityConfig) -> LinearReport:
 def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     out_dir = writable_dir(args.out or (DEFAULT_QUICK_OUT if args.quick else DEFAULT_OUT))
+    stages = getattr(args, "stages", None)
+    if not stages:
+        if cfg.stages != "none" and getattr(args, "method", "both") != "sim":
+            print(f"vaf stability: note: stages={cfg.stages!r}: the linear model has no stages, simulating only",
+                  file=sys.stderr)
+            args.method = "sim"
+        run_method(cfg, out_dir, args)
+        return 0
+    per_stage = {}
+    for stage in stages:
+        print(f"--- stages: {stage} ---", flush=True)
+        args.method = "sim"
+        per_stage[stage] = run_method(dataclasses.replace(cfg, stages=stage), writable_dir(out_dir / stage), args)
+    write_stages(cfg, per_stage, out_dir)
+    if getattr(args, "campaign", False):
+        run_stage_campaign(cfg, per_stage, out_dir, args)
+    print(f"minima per stage: see {out_dir / STAGES_SUMMARY_FILE}", flush=True)
+    return 0
+
+
+def run_stage_campaign(cfg: StabilityConfig, per_stage: dict[str, Recommendation | None], out_dir: Path,
+                       args: argparse.Namespace) -> None:
+    """The campaign of experiments/stability/stage_campaign.py into DIR/campaign; its table appended to stages.md."""
+    from experiments.stability import stage_campaign as sc
+
+    none = per_stage.get("none")
+    d_rec = None
+    longest = max(cfg.delay_periods)
+    if none is not None:  # the margin on the mass line's critical point at the longest delay swept: safe at every delay
+        d_crit, _ = _line_critical_d(none, longest)
+        d_rec = None if d_crit is None else cfg.margin * d_crit
+    if d_rec is None or not 1.0 <= d_rec <= 399.0:
+        print(f"vaf stability: note: {cfg.margin:g} x the critical d at {longest} periods ({d_rec}) is not usable by the "
+              "VAF (1 to 399 N·s/m); the campaign uses 200 N·s/m", file=sys.stderr)
+        d_rec = 200.0
+    camp = sc.StageCampaignConfig(d_min_recommended_Ns_per_m=d_rec, stages=tuple(per_stage), volunteers=args.campaign_volunteers,
+                                  reps=args.campaign_reps, seed=cfg.seed,
+                                  delay_periods=tuple(sorted({cfg.nominal_delay_periods, longest})))  # fmt: skip
+    folder = writable_dir(out_dir / "campaign")
+    todo = sc.jobs(camp)
+    print(f"--- campaign: VAF at d_min {camp.d_min_thesis_Ns_per_m:g} and {d_rec:g} N·s/m x stages {list(camp.stages)} x "
+          f"{camp.volunteers} volunteers x {camp.reps} reps = {len(todo)} trials -> {folder} ---", flush=True)
+    result = run_sweep(todo, sc.simulate, sc.StageRow, folder / "stage_campaign.csv", tomli_w.dumps(to_dict(camp)),
+                       args.workers or default_workers(), args.backend, args.address, progress=not args.quiet)
+    table = sc.render(camp, result.rows)
+    text = (out_dir / STAGES_SUMMARY_FILE).read_text(encoding="utf-8")
+    (out_dir / STAGES_SUMMARY_FILE).write_text(text + "\n## Known-goal campaign with the stages\n\n" + "\n".join(table) + "\n",
+                                                encoding="utf-8")
+
+
+def run_method(cfg: StabilityConfig, out_dir: Path, args: argparse.Namespace) -> Recommendation | None:
+    """One sweep (and/or the linear analysis) of `cfg` into `out_dir`; the simulated recommendation (None if linear only)."""
     method = getattr(args, "method", "both")
     rows: Sequence[StabilityRow] = ()
     rec = rec_2hz = None
@@ -147,7 +224,52 @@ def run(args: argparse.Namespace) -> int:
         far = sum(not g.near_edge for g in gaps)
         heads.append(f"{len(gaps)} grid point(s) disagree, {far} more than one grid step from the linear edge")
     print(f"{done}{'; '.join(heads)}; see {out_dir / SUMMARY_FILE}", flush=True)
-    return 0
+    return rec
+
+
+STAGE_LABELS = {"none": "no stage", "tank": "energy tank", "adaptive": "oscillation adaptation", "both": "both"}
+
+
+def _line_critical_d(rec: Recommendation, delay: int) -> tuple[float | None, bool]:
+    """(critical d on the mass line or None if the whole line is unstable, whether the line is stable down to the grid)."""
+    p = next(p for p in rec.per_delay if p.delay_periods == delay)
+    return (None if p.line_critical is None else p.line_critical[1]), p.line_below_grid
+
+
+def write_stages(cfg: StabilityConfig, per_stage: dict[str, Recommendation | None], out_dir: Path) -> None:
+    """DIR/stability.json with the minima per stage and delay, DIR/stages.md and DIR/stages.png."""
+    data: dict = {"stages": {}, "mass_law": f"m = d / {cfg.bandwidth_rad_s:g} rad/s", "margin": cfg.margin,
+                  "criterion": criterion_text(cfg), "config": to_dict(cfg)}
+    for stage, rec in per_stage.items():
+        if rec is None:
+            continue
+        data["stages"][stage] = {
+            "recommended": {"m_min_kg": rec.m_min_kg, "d_min_Ns_per_m": rec.d_min_Ns_per_m, "delay_periods": rec.delay_periods},
+            "per_delay": _per_delay(rec),
+            "folder": stage,
+        }
+    (out_dir / JSON_FILE).write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    lines = ["# Stable minima per stability stage", "",
+             f"The same grid simulated once per stage configuration (each in its folder, with its own map and summary). "
+             f"Lowest stable point on the VAF's mass line m = d / {cfg.bandwidth_rad_s:g} (every line point above it "
+             f"stable, for every arm stiffness swept); '< x' means the whole line is stable down to the grid's lowest "
+             f"point x, 'none' that no line point is stable. Recommended minima: {cfg.margin:g} x the critical point at "
+             f"{cfg.nominal_delay_periods} periods.", "",
+             "| delay | " + " | ".join(STAGE_LABELS[s] for s in per_stage) + " |",
+             "|---|" + "---|" * len(per_stage)]
+    for delay in cfg.delay_periods:
+        cells = []
+        for stage, rec in per_stage.items():
+            if rec is None:
+                cells.append("-")
+                continue
+            d, below = _line_critical_d(rec, delay)
+            cells.append("none" if d is None else (f"< {d:g}" if below else f"{d / cfg.bandwidth_rad_s:g} kg, {d:g} N·s/m"))
+        lines.append(f"| {delay} periods ({delay * PERIOD_S * 1e3:g} ms) | " + " | ".join(cells) + " |")
+    rec_cells = [("-" if r is None or r.m_min_kg is None else f"{r.m_min_kg:.3g} kg, {r.d_min_Ns_per_m:.3g} N·s/m")
+                 for r in per_stage.values()]
+    lines += ["| recommended | " + " | ".join(rec_cells) + " |", ""]
+    (out_dir / STAGES_SUMMARY_FILE).write_text("\n".join(lines), encoding="utf-8")
 
 
 def linear_headline(lin: LinearAnalysis) -> str:

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
               f"or under a virtual display: xvfb-run vaf view {shown}", file=sys.stderr)
         return EXIT_NO_VIEWER
     from sim.errors import SimConfigError
-    from sim.recorder import APPLICATION_ID, blueprint, merge_recordings, records_belief
+    from sim.recorder import APPLICATION_ID, blueprint, merge_recordings, records_belief, records_stages
 
     with tempfile.TemporaryDirectory() as tmp:
         prefixes: tuple[str, ...] = ("",)
@@ -106,8 +106,13 @@ def run(args: argparse.Namespace) -> int:
             return subprocess.run(command).returncode
         args.screenshot.parent.mkdir(parents=True, exist_ok=True)
         layout = Path(tmp) / "at_end.rbl"
-        multi_goal = [records_belief(f) for f in args.files]  # a multi-goal recording's law tab shows its belief
-        blueprint(play_state="following", prefixes=prefixes, labels=labels, multi_goal=multi_goal).save(APPLICATION_ID, layout)
+        try:  # a multi-goal recording's law tab shows its belief; one with stability stages gets their tab
+            multi_goal = [records_belief(f) for f in args.files]
+            stages = [records_stages(f) for f in args.files]
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise ExperimentConfigError(f"a recording cannot be read ({exc})") from None
+        blueprint(play_state="following", prefixes=prefixes, labels=labels, multi_goal=multi_goal,
+                  stages=stages).save(APPLICATION_ID, layout)
         quiet = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", "error")}  # no warning toasts in the picture
         done = subprocess.run(
             [*command, str(layout), "--screenshot-to", str(args.screenshot), "--window-size", args.window_size],

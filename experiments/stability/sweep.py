@@ -77,6 +77,8 @@ QUICK = {
     "delay_periods": (3, 6),
 }
 NOMINAL_DELAY_PERIODS = 3  # sim.plant.PlantConfig's default (12 ms)
+# the controller's stability stages a sweep can run with (controller/energy_tank.py, controller/oscillation_monitor.py)
+STAGES = ("none", "tank", "adaptive", "both")
 PERIOD_S = 0.004  # the sweep's control period: sim.plant.PlantConfig's default (a test checks they agree) [s]
 TASK_BAND_HZ = 1.0  # voluntary band of the 0.25 Hz stroke (see the module docstring) [Hz]
 _POPULATION_STREAM = 2
@@ -102,6 +104,9 @@ class StabilityConfig:
     margin: float = 2.0  # recommended minima = margin x the critical point
     seed: int = 1
     tremor: bool = False  # keep the volunteer's tremor and force noise (default: off, see the module docstring)
+    # the controller's stability stages: "none", "tank" (energy tank), "adaptive" (online oscillation adaptation)
+    # or "both", with their default settings
+    stages: str = "none"
     thresholds: OscillationThresholds = field(default_factory=lambda: OscillationThresholds(band_hz=TASK_BAND_HZ))
 
     def __post_init__(self) -> None:
@@ -130,6 +135,7 @@ class StabilityConfig:
         check.at_least("margin", self.margin, 1)
         check.integer_in("seed", self.seed, 0, 2**63, hi_open=True)  # fits an int64 column
         check.flag("tremor", self.tremor)
+        check.choice("stages", self.stages, STAGES)
         from controller.config import ControllerConfig
 
         start = self.p_start_world_m
@@ -249,12 +255,22 @@ def noise_floor_N(volunteer: Any) -> float:
     return tremor_force_rms_N(volunteer.cocontraction_stiffness_N_per_m, volunteer.tremor_amp_m, volunteer.force_noise_N)
 
 
-def constant_controller(m_kg: float, d_Ns_per_m: float) -> Any:
-    """The IAF preset's controller with the constant admittance (m, d) in the horizontal plane."""
+def constant_controller(m_kg: float, d_Ns_per_m: float, stages: str = "none") -> Any:
+    """The IAF preset's controller with the constant admittance (m, d) in the horizontal plane, and the stability
+    stages `stages` (STAGES) switched on."""
     from controller.config import ControllerConfig
 
     base = ControllerConfig.preset("IAF-L")
-    return dataclasses.replace(base, admittance=dataclasses.replace(base.admittance, m_kg=m_kg, d_Ns_per_m=d_Ns_per_m))
+    cfg = dataclasses.replace(base, admittance=dataclasses.replace(base.admittance, m_kg=m_kg, d_Ns_per_m=d_Ns_per_m))
+    return with_stages(cfg, stages)
+
+
+def with_stages(cfg: Any, stages: str) -> Any:
+    """`cfg` (a ControllerConfig) with the tank and/or the oscillation adaptation on, as `stages` names."""
+    tank = stages in ("tank", "both")
+    adaptive = stages in ("adaptive", "both")
+    return dataclasses.replace(cfg, tank=dataclasses.replace(cfg.tank, enabled=tank),
+                               oscillation=dataclasses.replace(cfg.oscillation, enabled=adaptive))
 
 
 def log_name(job: StabilityJob) -> str:
@@ -287,7 +303,7 @@ def simulate_point(job: StabilityJob) -> StabilityRow:
         from experiments.logs import LogRecorder
 
         hooks = (LogRecorder(),)
-    res = run_trial(TrialSpec(constant_controller(job.m_kg, job.d_Ns_per_m), volunteer, task, seed, sim), hooks)
+    res = run_trial(TrialSpec(constant_controller(job.m_kg, job.d_Ns_per_m, cfg.stages), volunteer, task, seed, sim), hooks)
     log, outcome = res.log, res.outcome
     if job.logs_dir:
         from pathlib import Path
