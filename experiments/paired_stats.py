@@ -152,6 +152,15 @@ def interval(x: Sequence[float], statistic: Any = np.mean, seed: int = 0) -> tup
     return (float(lo), float(hi))
 
 
+def median_text(x: Sequence[float], digits: int = 2) -> str:
+    """'median [lo, hi]' of the finite values of x with its 95 % bootstrap interval (`interval`), '-' if none."""
+    v = [a for a in x if math.isfinite(a)]
+    if not v:
+        return "-"
+    lo, hi = interval(v, np.median)
+    return f"{np.median(v):.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
 def resample_indices(n_units: int, seed: int = 0) -> np.ndarray:
     """`BOOTSTRAP_RESAMPLES` resamples of range(n_units) with replacement (fixed seed), one per row."""
     return np.random.default_rng(seed).integers(0, n_units, size=(BOOTSTRAP_RESAMPLES, n_units))

@@ -180,12 +180,7 @@ def plot(rows: Sequence[MultiGoalRow], path: Path) -> Path:
     return path
 
 
-def _median_ci(x: Sequence[float]) -> str:
-    v = [a for a in x if math.isfinite(a)]
-    if not v:
-        return "-"
-    lo, hi = paired_stats.interval(v, np.median)
-    return f"{np.median(v):.2f} [{lo:.2f}, {hi:.2f}]"
+_median_ci = paired_stats.median_text
 
 
 def _share_ci(x: Sequence[bool]) -> str:

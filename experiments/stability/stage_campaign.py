@@ -211,12 +211,7 @@ def render(cfg: StageCampaignConfig, rows: Sequence[StageRow]) -> list[str]:
     of each stage against no stage at the same minima (volunteer means)."""
     from experiments import paired_stats
 
-    def med(x: Sequence[float]) -> str:
-        v = [a for a in x if math.isfinite(a)]
-        if not v:
-            return "-"
-        lo, hi = paired_stats.interval(v, np.median)
-        return f"{np.median(v):.2f} [{lo:.2f}, {hi:.2f}]"
+    med = paired_stats.median_text
 
     lines = ["| delay | minima | stage | trials | reached | completion time [s] | final error [cm] | impulse [N·s] | "
              "|work| [J] | force oscillates | periods tripped | mean extra d [N·s/m] | tank refusals (trials) |",
