@@ -92,8 +92,8 @@ def test_the_stage_campaign_pairs_every_configuration_on_the_same_trials():
     for j in js:
         seeds.setdefault((j.volunteer, j.rep), set()).add(j.seed)
     assert all(len(s) == 1 for s in seeds.values()) and len({next(iter(s)) for s in seeds.values()}) == 4
-    thesis = sc.controller_for(cfg, sc.THESIS_MINIMA, "none")
-    rec = sc.controller_for(cfg, sc.RECOMMENDED_MINIMA, "adaptive")
+    thesis = sc.controller_for(cfg, sc.MINIMA_THESIS, "none")
+    rec = sc.controller_for(cfg, sc.MINIMA_RECOMMENDED, "adaptive")
     assert thesis.vaf.d_min_Ns_per_m == 100.0 and rec.vaf.d_min_Ns_per_m == 200.0
     assert rec.oscillation.enabled and not rec.tank.enabled and thesis.admittance.law == "vaf"
 

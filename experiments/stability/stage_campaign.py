@@ -22,16 +22,17 @@ import numpy as np
 
 from experiments.errors import ExperimentConfigError, check
 from experiments.stability.sweep import STAGES, with_stages
+from experiments.thesis import THESIS
 from sim.fault_tally import COLUMNS as FAULT_COLUMNS
 from sim.fault_tally import FaultSummary
 
-THESIS_MINIMA = "thesis"
-RECOMMENDED_MINIMA = "recommended"
+MINIMA_THESIS = "thesis"
+MINIMA_RECOMMENDED = "recommended"
 
 
 @dataclass(frozen=True)
 class StageCampaignConfig:
-    d_min_thesis_Ns_per_m: float = 100.0  # the thesis's d_min (m_min 10 kg through m = d / 10)
+    d_min_thesis_Ns_per_m: float = THESIS.stability.d_min_Ns_per_m  # the thesis's d_min (m_min through m = d / 10)
     # the sweep's: its margin times the critical point on the mass line at the longest delay swept (`vaf stability`)
     d_min_recommended_Ns_per_m: float = 200.0
     stages: tuple[str, ...] = STAGES
@@ -55,11 +56,11 @@ class StageCampaignConfig:
 
     def configurations(self) -> tuple[tuple[int, str, str], ...]:
         """(delay, minima, stage) triples, delay first, then minima."""
-        return tuple((n, minima, s) for n in self.delay_periods for minima in (THESIS_MINIMA, RECOMMENDED_MINIMA)
+        return tuple((n, minima, s) for n in self.delay_periods for minima in (MINIMA_THESIS, MINIMA_RECOMMENDED)
                      for s in self.stages)
 
     def d_min(self, minima: str) -> float:
-        return self.d_min_thesis_Ns_per_m if minima == THESIS_MINIMA else self.d_min_recommended_Ns_per_m
+        return self.d_min_thesis_Ns_per_m if minima == MINIMA_THESIS else self.d_min_recommended_Ns_per_m
 
 
 class StageJob(NamedTuple):
@@ -231,7 +232,7 @@ def render(cfg: StageCampaignConfig, rows: Sequence[StageRow]) -> list[str]:
     lines += ["", "Each stage against no stage at the same minima, paired by volunteer (means of each volunteer's released "
               "trials; bootstrap interval of the mean difference, Wilcoxon):", ""]
     for n in cfg.delay_periods:
-        for minima in (THESIS_MINIMA, RECOMMENDED_MINIMA):
+        for minima in (MINIMA_THESIS, MINIMA_RECOMMENDED):
             for stage in cfg.stages:
                 if stage == "none" or "none" not in cfg.stages:
                     continue
