@@ -243,16 +243,14 @@ class AdmittanceController:
         if not (0.0 < law.m_xy_kg < math.inf and 0.0 < law.d_xy_Ns_per_m < math.inf
                 and 0.0 < law.m_z_kg < math.inf and 0.0 < law.d_z_Ns_per_m < math.inf):  # e.g. an injected law
             return self._hold(t_s, Fault.BAD_PARAMETERS)
-        stages = None
-        if self._monitor is not None or self._tank is not None:
-            law, stages = self._stages(law)
+        staged = self._monitor is not None or self._tank is not None
+        if staged:
+            f = tuple(self._f.tolist())
+            law = self._apply_stages(law, f)
         self._law_out = law
         v_before = self._filter.velocity
         v = self._filter.step(self._f, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
-        if self._tank is not None:
-            f = self._f.tolist()
-            self._tank.fill(f, v_before, v, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
-            stages = stages._replace(tank_J=self._tank.level_J)
+        stages = self._stage_report(f, v_before, v, law) if staged else None
         kin_ref = self.kin.compute(self._q_ref)
         safe = self._safety.limit_velocity(
             tuple(kin_ref.p_world_grip.tolist()), v, tuple(kin_ref.p_world_wrist.tolist()),
@@ -271,23 +269,33 @@ class AdmittanceController:
                            faults=Fault.NONE, holding=False, limits=limits, stages=stages)  # fmt: skip
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
 
-    def _stages(self, law: LawOutput) -> tuple[LawOutput, StageReport]:
+    def _apply_stages(self, law: LawOutput, f: tuple[float, float, float]) -> LawOutput:
         """The oscillation adaptation (extra damping, m/d kept), then the tank (mass increases it can pay for)."""
         m_xy, d_xy, m_z, d_z = law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m
-        osc = (math.nan, False, 0, 0.0)
         if self._monitor is not None:
-            r = self._monitor.update(tuple(self._f.tolist()))
+            self._monitor.update(f)
             m_xy, d_xy = self._monitor.apply(m_xy, d_xy)
             m_z, d_z = self._monitor.apply(m_z, d_z)
-            osc = (r.index_N, r.tripped, r.trips, r.d_add_Ns_per_m)
-        tank = (math.nan, 0.0, 0)
         if self._tank is not None:
             m_xy, m_z = self._tank.admit(self._filter.velocity, m_xy, m_z)
-            t = self._tank.report
-            tank = (t.level_J, t.refused_W, t.refusals)
         if (m_xy, d_xy, m_z, d_z) != (law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m):
             law = law._replace(m_xy_kg=m_xy, d_xy_Ns_per_m=d_xy, m_z_kg=m_z, d_z_Ns_per_m=d_z)
-        return law, StageReport(*osc, *tank)
+        return law
+
+    def _stage_report(self, f: tuple[float, float, float], v_before: tuple[float, float, float],
+                      v: tuple[float, float, float], law: LawOutput) -> StageReport:
+        """After the filter's period: the tank takes what it dissipated; both stages' report (a stage that is off:
+        nan / False / 0)."""
+        osc: tuple[float, bool, int, float] = (math.nan, False, 0, 0.0)
+        if self._monitor is not None:
+            r = self._monitor.report
+            osc = (r.index_N, r.tripped, r.trips, r.d_add_Ns_per_m)
+        tank: tuple[float, float, int] = (math.nan, 0.0, 0)
+        if self._tank is not None:
+            self._tank.fill(f, v_before, v, law.m_xy_kg, law.d_xy_Ns_per_m, law.m_z_kg, law.d_z_Ns_per_m)
+            t = self._tank.report
+            tank = (t.level_J, t.refused_W, t.refusals)
+        return StageReport(*osc, *tank)
 
     def inject_solver_failure(self, axis_qp: bool = False, joint_refs: bool = False) -> None:
         """Fault injection (tests, `vaf faults`): until called again, every axis-QP and/or joint-reference solve

@@ -67,11 +67,12 @@ class EnergyTank:
     def reset(self) -> None:
         self.level_J = self.cfg.initial_J
         self.refusals = 0
+        self._refused_W = 0.0  # this period's
         self._m: tuple[float, float] | None = None  # (m_xy, m_z) the filter ran with last period
 
     @property
     def report(self) -> TankReport:
-        return TankReport(self.level_J, self._refused_W if self._m is not None else 0.0, self.refusals)
+        return TankReport(self.level_J, self._refused_W, self.refusals)
 
     def admit(self, v: Vec3, m_xy: float, m_z: float) -> tuple[float, float]:
         """The masses the filter may use this period, at its state v: (m_xy, m_z) as asked, or less if the tank

@@ -254,15 +254,15 @@ class GoalBelief:
         px, py = p_xy
         fx, fy = f_xy_N
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(fx) and math.isfinite(fy)):
-            return self._reject("")
+            return self._reject()
         p = (float(px), float(py))
         V_new = self._distances(p)
         f_norm = math.hypot(fx, fy)
         if not (math.isfinite(f_norm) and all(math.isfinite(v) for v, _ in V_new)):  # overflowed: not a measurement
-            return self._reject("")
+            return self._reject()
         if self._V is None or not math.dist(p, self._p) <= self._step_max_m:
             self._p, self._V = p, V_new  # re-anchor: the next displacement is measured from here
-            return self._reject("")
+            return self._reject()
         beta, kappa_T = self.cfg.rationality_per_m, self._kappa_T
         push = f_norm >= self._deadband_N and kappa_T > 0.0
         logs = []
@@ -280,7 +280,7 @@ class GoalBelief:
         self._b = [bi / total for bi in b]
         return self._decide()
 
-    def _reject(self, _: str) -> BeliefState:
+    def _reject(self) -> BeliefState:
         self._rejected += 1
         self._state = self._state._replace(event="rejected")
         return self._state
@@ -336,10 +336,6 @@ class MultiGoalLaw:
     @property
     def last(self) -> LawOutput:
         return self._last
-
-    @property
-    def committed(self) -> int:
-        return self.belief.state.committed
 
     def reset(self, p_world_grip: np.ndarray, goal_world: np.ndarray) -> None:
         """A new task at the grip's position; `goal_world` is ignored (class docstring)."""

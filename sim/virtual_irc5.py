@@ -110,8 +110,7 @@ class EgmLink:
         from google.protobuf.message import DecodeError
 
         self._decode_error = DecodeError
-        self._step_max = cfg.jump_tolerance * np.asarray(qd_max_rad_s, float) * period_s
-        self._qd_max = cfg.jump_tolerance * np.asarray(qd_max_rad_s, float)
+        self._qd_max = cfg.jump_tolerance * np.asarray(qd_max_rad_s, float)  # what a reference may ask of a joint
         self._timeout = cfg.reply_timeout_s or (period_s if cfg.realtime else 1.0)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -168,7 +167,7 @@ class EgmLink:
             q_new, qd = answer
             self._consecutive_missed = 0
             # a reference may cover every period since the last accepted one (the held ones), no more
-            if (np.any(np.abs(q_new - self._q_ref) > self._since_accepted * self._step_max)
+            if (np.any(np.abs(q_new - self._q_ref) > self._since_accepted * self.T * self._qd_max)
                     or np.any(np.abs(qd) > self._qd_max)):
                 self._n["refused"] += 1
                 self.stopped = "reference_jump"

@@ -13,6 +13,7 @@ tank's refusals.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -193,15 +194,11 @@ def simulate(job: StageJob) -> StageRow:
                     stage_log.refusals, out.end, out.fault, job.seed, *res.faults)  # fmt: skip
 
 
-_POPULATIONS: dict[tuple[int, int], Any] = {}
-
-
+@functools.lru_cache(maxsize=4)
 def _population(n: int, seed: int) -> Any:
     from human_model.population import Population
 
-    if (n, seed) not in _POPULATIONS:
-        _POPULATIONS[(n, seed)] = Population(n, seed).volunteers
-    return _POPULATIONS[(n, seed)]
+    return Population(n, seed).volunteers
 
 
 LABELS = {"none": "no stage", "tank": "tank", "adaptive": "adaptation", "both": "both"}
