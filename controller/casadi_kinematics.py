@@ -36,7 +36,7 @@ and joints outside the worldbody-to-handle chain (they would change the layout o
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -44,7 +44,7 @@ from types import MappingProxyType
 import casadi as ca
 import numpy as np
 
-from controller.kinematics import MJCF_PATH, SITES, KinematicsError
+from controller.kinematics import MJCF_PATH, SITES, KinematicsError, KinematicState
 
 TIP_BODY = "handle"  # the chain ends at this body
 SHOULDER_JOINT = "j2"
@@ -304,3 +304,47 @@ class CasadiKinematics:
                "fk_all": self.fk_all}
         out.update({f"pose_{s}": f for s, f in self.site_pose.items()})
         return out
+
+
+class KinematicStateFunction:
+    """`Kinematics.compute` and `grip_position` evaluated through one CasADi Function each (the default engine of
+    `controller.kinematics.Kinematics`; Pinocchio's is the reference, equal to ~1e-16).
+
+    At six joints the cost of Pinocchio's per-period kinematics is its Python accessors (two frame placements,
+    two joint placements, the Jacobian), not the arithmetic: one buffered call that writes every quantity into one
+    flat array, copied once per call and cut into views, takes about half as long (timeit: 2.9 against 5.2 µs)."""
+
+    def __init__(self, mjcf_path: Path = MJCF_PATH) -> None:
+        ck = CasadiKinematics(mjcf_path)
+        q = ca.SX.sym("q", ck.nq)
+        p_grip, R_grip, p_shoulder, p_wrist = ck.fk_all(q)
+        p_sensor, R_sensor = ck.site_pose["ft_sensor"](q)
+        J = ck.jacobian_grip(q)
+        # Row-major layout (numpy's): a matrix goes in transposed, as CasADi flattens column by column.
+        flat = ca.vertcat(p_grip, ca.vec(R_grip.T), ca.vec(J.T), p_sensor, ca.vec(R_sensor.T), p_shoulder, p_wrist)
+        self._q = np.zeros(ck.nq)
+        self._state = np.zeros(flat.shape[0])
+        self._grip = np.zeros(3)
+        self._keep: list[object] = []  # the Functions and buffers the evaluations below run on
+        self._run_state = self._buffered(ca.Function("kinematic_state", [q], [ca.densify(flat)]), self._state)
+        self._run_grip = self._buffered(ca.Function("grip_position", [q], [ca.densify(p_grip)]), self._grip)
+
+    def _buffered(self, function: ca.Function, out: np.ndarray) -> Callable[[], None]:
+        """An evaluation of function(self._q) into `out`, without allocation."""
+        buffer, run = function.buffer()
+        buffer.set_arg(0, memoryview(self._q))
+        buffer.set_res(0, memoryview(out))
+        self._keep += [function, buffer]
+        return run
+
+    def state(self, q_rad: np.ndarray) -> KinematicState:
+        self._q[:] = q_rad
+        self._run_state()
+        s = self._state.copy()  # the caller keeps the arrays: each call's are new
+        return KinematicState(s[0:3], s[3:12].reshape(3, 3), s[12:48].reshape(6, 6), s[48:51],
+                              s[51:60].reshape(3, 3), s[60:63], s[63:66])
+
+    def grip_position(self, q_rad: np.ndarray) -> np.ndarray:
+        self._q[:] = q_rad
+        self._run_grip()
+        return self._grip.copy()

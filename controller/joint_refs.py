@@ -116,14 +116,16 @@ class JointReferenceGenerator:
         self._J_flat = self._p[6:42]
         self._J = self._J_flat.reshape(6, 6)
         self._qd_prev = np.zeros(_N_JOINTS)
-        # Outputs: qd, lo, hi, info = [number of speeds at a bound, worst bound violation].
+        # Outputs: qd (the QP's), lo, hi, info = [number of speeds at a bound, worst bound violation, largest |qd|,
+        # 0 * sum(qd)], then q_next and qd after the safety net (used when the solve is accepted).
         self._qd = np.zeros(_N_JOINTS)
         self._lo, self._hi = np.zeros(_N_JOINTS), np.zeros(_N_JOINTS)
-        self._info = np.zeros(2)
+        self._info = np.zeros(4)
+        self._q_next, self._qd_next = np.zeros(_N_JOINTS), np.zeros(_N_JOINTS)
         self._buffer, self._eval = function.buffer()
         for i, array in enumerate((self._p, self._qd_prev)):
             self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate((self._qd, self._lo, self._hi, self._info)):
+        for i, array in enumerate((self._qd, self._lo, self._hi, self._info, self._q_next, self._qd_next)):
             self._buffer.set_res(i, memoryview(array))
         self._function = function  # keeps the buffer's Function alive
         self._q_last: np.ndarray | None = None
@@ -161,30 +163,36 @@ class JointReferenceGenerator:
             if self.fail_solves:
                 raise RuntimeError("injected solver failure")
             self._eval()
-            # qrqp can report success with an answer outside the box (CasADi's fmax drops NaN).
+            # qrqp can report success with an answer outside the box (CasADi's fmax drops NaN, hence the NaN check).
             solved = (
                 self._buffer.ret() == 0
                 and self._info[1] <= _VIOLATION_TOL
-                and float(np.abs(self._qd).max()) < _INPUT_MAX  # False for NaN too
+                and self._info[2] < _INPUT_MAX  # largest |qd|
+                and self._info[3] == 0.0  # 0 * sum(qd): NaN if any qd is NaN or infinite
             )
         except RuntimeError:  # never let a solver error reach the loop; lo, hi are stale then
             solved = False
             self._lo[:] = self._qd_prev - self._accel_step
             self._hi[:] = self._qd_prev + self._accel_step
-        if not solved:  # brake at the acceleration limit
-            self._qd[:] = 0.0
-        # Safety net (np.minimum/np.maximum: np.clip costs 3x more at this size).
-        qd = np.minimum(np.maximum(self._qd, self._lo), self._hi)
-        # A reference already beyond a limit may not go deeper but is never snapped back (that would jump).
-        q_lo, q_hi = np.minimum(self._q_min, self._q), np.maximum(self._q_max, self._q)
-        q_next = np.minimum(np.maximum(self._q + qd * self._period_s, q_lo), q_hi)
-        qd = (q_next - self._q) / self._period_s
+        if solved:  # the safety net below, evaluated in the Function's graph (the same operations)
+            q_next, qd = self._q_next.copy(), self._qd_next.copy()
+        else:  # brake at the acceleration limit
+            q_next, qd = self._integrate(np.zeros(_N_JOINTS))
         self._qd_prev[:] = qd
         self._q_last = q_next
         at_bound = bool(self._info[0] > 0.5) if solved else False
         status = "failed" if not solved else "bad_input" if bad_input else "limited" if at_bound else "ok"
         self._status_last = status
         return JointRefResult(q_next, qd, self._J[0:3] @ qd, status != "ok", status)
+
+    def _integrate(self, qd_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q_next, qd) from the speeds qd: the safety net, clipped to [lo, hi], and q_next to the joint range
+        (`_build` has the same operations in the Function's graph, for a solved step)."""
+        qd = np.minimum(np.maximum(qd_rad_s, self._lo), self._hi)  # (np.clip costs 3x more at this size)
+        # A reference already beyond a limit may not go deeper but is never snapped back (that would jump).
+        q_lo, q_hi = np.minimum(self._q_min, self._q), np.maximum(self._q_max, self._q)
+        q_next = np.minimum(np.maximum(self._q + qd * self._period_s, q_lo), q_hi)
+        return q_next, (q_next - self._q) / self._period_s
 
     def rescale(self, alpha: float) -> JointRefResult:
         """The last step scaled by alpha in [0, 1] toward the q_ref it started from (limited; the status kept
@@ -210,7 +218,7 @@ class JointReferenceGenerator:
 def _build(
     cfg: JointRefConfig, q_min: np.ndarray, q_max: np.ndarray, qd_max: np.ndarray, period_s: float
 ) -> ca.Function:
-    """CasADi Function (P, qd_prev) -> (qd, lo, hi, [n_limited, violation])."""
+    """CasADi Function (P, qd_prev) -> (qd, lo, hi, [n_limited, violation, max |qd|, 0 sum(qd)], q_next, qd_next)."""
     P = ca.SX.sym("P", 45)
     qd_prev = ca.SX.sym("qd_prev", _N_JOINTS)
     qd = ca.SX.sym("qd", _N_JOINTS)
@@ -242,15 +250,21 @@ def _build(
     x = ca.SX.sym("x", _N_JOINTS)
     n_limited = ca.sum1((x - lo <= _BOUND_TOL) + (hi - x <= _BOUND_TOL))
     violation = ca.mmax(ca.vertcat(lo - x, x - hi, 0.0))
-    check = ca.Function("joint_ref_check", [P, qd_prev, x], [ca.vertcat(n_limited, violation)])
+    nan_check = 0.0 * ca.sum1(x)  # NaN if any entry is NaN or infinite (mmax drops NaN)
+    check = ca.Function("joint_ref_check", [P, qd_prev, x], [ca.vertcat(n_limited, violation, ca.mmax(ca.fabs(x)), nan_check)])
+    # The safety net of JointReferenceGenerator._integrate, the same operations in the same order.
+    x_net = ca.fmin(ca.fmax(x, lo), hi)
+    q_next = ca.fmin(ca.fmax(q + x_net * period_s, ca.fmin(q_min, q)), ca.fmax(q_max, q))
+    net = ca.Function("joint_ref_net", [P, qd_prev, x], [q_next, (q_next - q) / period_s])
 
     P_mx, qd_prev_mx = ca.MX.sym("P", 45), ca.MX.sym("qd_prev", _N_JOINTS)
     lo_mx, hi_mx = bounds(P_mx, qd_prev_mx)
     sol = solver(x0=qd_prev_mx, p=P_mx, lbx=lo_mx, ubx=hi_mx)
+    q_next_mx, qd_next_mx = net(P_mx, qd_prev_mx, sol["x"])
     return ca.Function(
         "joint_refs_step",
         [P_mx, qd_prev_mx],
-        [sol["x"], lo_mx, hi_mx, check(P_mx, qd_prev_mx, sol["x"])],
+        [sol["x"], lo_mx, hi_mx, check(P_mx, qd_prev_mx, sol["x"]), q_next_mx, qd_next_mx],
         ["P", "qd_prev"],
-        ["qd", "lo", "hi", "info"],
+        ["qd", "lo", "hi", "info", "q_next", "qd_next"],
     )

@@ -23,6 +23,7 @@ from controller.robot_limits import JointLimits
 
 MJCF_PATH = models.mjcf_path()
 SITES = ("tool0", "ft_sensor", "grip")
+ENGINES = ("casadi", "pinocchio")  # how `compute` and `grip_position` are evaluated (Kinematics docstring)
 
 
 class KinematicsError(ControllerError):
@@ -81,9 +82,15 @@ def _site_placements_from_xml(root: ET.Element) -> dict[str, tuple[str, pin.SE3]
 
 
 class Kinematics:
-    """Pinocchio model of the IRB140 with FT sensor and handle, loaded from the MJCF."""
+    """Pinocchio model of the IRB140 with FT sensor and handle, loaded from the MJCF.
 
-    def __init__(self, mjcf_path: str | Path = MJCF_PATH) -> None:
+    `engine` evaluates the two per-period queries, `compute` and `grip_position`: "casadi" (the default) through
+    one CasADi Function of the same MJCF chain (controller/casadi_kinematics.py), "pinocchio" with Pinocchio, the
+    reference. They agree to ~1e-16 (tests/test_kinematics_engines.py); every other method uses Pinocchio."""
+
+    def __init__(self, mjcf_path: str | Path = MJCF_PATH, engine: str = "casadi") -> None:
+        if engine not in ENGINES:
+            raise KinematicsError(f"engine={engine!r} is not one of {', '.join(ENGINES)}")
         mjcf_path = Path(mjcf_path)
         if not mjcf_path.is_file():
             raise KinematicsError(f"robot model not found: {mjcf_path}")
@@ -119,16 +126,25 @@ class Kinematics:
         self.data = self.model.createData()
 
         self._fid = {s: self.model.getFrameId(s) for s in SITES}
+        self._fid_grip, self._fid_sensor = self._fid["grip"], self._fid["ft_sensor"]
         self._jid_j2 = self.model.getJointId("j2")
         self._jid_j5 = self.model.getJointId("j5")
         # The mass hanging after the FT sensor: the sensor's own body and everything after it (README step 7).
         ft = next(b for b in root.iter("body") if b.get("name") == "ft300")
         self.handle_mass_kg = float(sum(float(b.find("inertial").get("mass")) for b in ft.iter("body")))
+        self.engine = engine
+        self._fast = None
+        if engine == "casadi":
+            from controller.casadi_kinematics import KinematicStateFunction  # (it imports this module)
+
+            self._fast = KinematicStateFunction(mjcf_path)
 
     def grip_position(self, q_rad: np.ndarray) -> np.ndarray:
         """(3,) grip position [m] at q_rad: forward kinematics of that one frame (no Jacobian; q unchecked)."""
+        if self._fast is not None:
+            return self._fast.grip_position(q_rad)
         pin.forwardKinematics(self.model, self.data, q_rad)
-        return pin.updateFramePlacement(self.model, self.data, self._fid["grip"]).translation.copy()
+        return pin.updateFramePlacement(self.model, self.data, self._fid_grip).homogeneous[:3, 3]
 
     def frame_pose(self, q_rad: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """(p_world_frame (3,), R_world_frame (3, 3)) of a site: 'tool0', 'ft_sensor' or 'grip'."""
@@ -146,21 +162,25 @@ class Kinematics:
         return pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).copy()
 
     def compute(self, q_rad: np.ndarray) -> KinematicState:
-        """All the controller's per-period kinematics in one pass."""
-        q = np.asarray(q_rad, dtype=float)
-        pin.computeJointJacobians(self.model, self.data, q)  # also runs forward kinematics
-        pin.updateFramePlacements(self.model, self.data)
-        grip = self.data.oMf[self._fid["grip"]]
-        sensor = self.data.oMf[self._fid["ft_sensor"]]
-        J = pin.getFrameJacobian(self.model, self.data, self._fid["grip"], pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        """All the controller's per-period kinematics in one pass. (Each placement is read as one homogeneous
+        matrix, p and R are views of that fresh copy: half the cost of copying translation and rotation apart.)"""
+        if self._fast is not None:
+            return self._fast.state(q_rad)
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, np.asarray(q_rad, dtype=float))  # also runs forward kinematics
+        pin.updateFramePlacements(model, data)
+        oMf, oMi = data.oMf, data.oMi
+        grip = oMf[self._fid_grip].homogeneous
+        sensor = oMf[self._fid_sensor].homogeneous
+        J = pin.getFrameJacobian(model, data, self._fid_grip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         return KinematicState(
-            grip.translation.copy(),
-            grip.rotation.copy(),
+            grip[:3, 3],
+            grip[:3, :3],
             J,
-            sensor.translation.copy(),
-            sensor.rotation.copy(),
-            self.data.oMi[self._jid_j2].translation.copy(),
-            self.data.oMi[self._jid_j5].translation.copy(),
+            sensor[:3, 3],
+            sensor[:3, :3],
+            oMi[self._jid_j2].homogeneous[:3, 3],
+            oMi[self._jid_j5].homogeneous[:3, 3],
         )
 
     def mass_matrix(self, q_rad: np.ndarray) -> np.ndarray:

@@ -118,12 +118,12 @@ def test_jacobians_match_finite_differences(kin):
 
 def test_compute_bundles_the_same_quantities(kin):
     q = random_qs(kin, 1, seed=4)[0]
-    st = kin.compute(q)
+    st = kin.compute(q)  # the default engine (CasADi) against Pinocchio's frame_pose and jacobian: ~1e-16 apart
     p, R = kin.frame_pose(q, "grip")
-    np.testing.assert_allclose(st.p_world_grip, p)
-    np.testing.assert_allclose(st.R_world_grip, R)
-    np.testing.assert_allclose(st.J_grip, kin.jacobian(q, "grip"))
-    np.testing.assert_allclose(st.p_world_sensor, kin.frame_pose(q, "ft_sensor")[0])
+    np.testing.assert_allclose(st.p_world_grip, p, atol=1e-12)
+    np.testing.assert_allclose(st.R_world_grip, R, atol=1e-12)
+    np.testing.assert_allclose(st.J_grip, kin.jacobian(q, "grip"), atol=1e-12)
+    np.testing.assert_allclose(st.p_world_sensor, kin.frame_pose(q, "ft_sensor")[0], atol=1e-12)
     F = dh_frames(q)
     # the J2 axis point lies on the DH axis z1 through frame 1's origin
     r = st.p_world_shoulder - F[1][:3, 3]
