@@ -218,7 +218,7 @@ class AdmittanceController:
             return self._hold(self._t_prev_s, Fault.MALFORMED)
         t_s, w, t_sample_s, q, qd, enabled = parsed
         # Flags as plain ints on the 4 ms path (an IntFlag `|` runs Python code in enum.py); Fault() once, at the end.
-        faults = self._clock(t_s) | int(self._force.check(w, t_s - t_sample_s)) | self._check_state(q, qd)
+        faults = self._clock(t_s) | self._force.check_flags(w, t_s - t_sample_s) | self._check_state(q, qd)
         if enabled:
             self._released_at_s = math.nan
         elif not self._released_at_s <= t_s:  # just released (or a clock that went back): the check restarts
@@ -267,9 +267,8 @@ class AdmittanceController:
         stages = self._stage_report(f, v_before, v, law) if staged else None
         kin_ref = self.kin.compute(self._q_ref)
         safe = self._safety.limit_velocity(
-            tuple(kin_ref.p_world_grip.tolist()), v, tuple(kin_ref.p_world_wrist.tolist()),
-            tuple(kin_ref.p_world_shoulder.tolist()),
-        )  # fmt: skip
+            kin_ref.p_world_grip.tolist(), v, kin_ref.p_world_wrist.tolist(), kin_ref.p_world_shoulder.tolist()
+        )
         out = self._joint_refs.step(self._q_ref, kin_ref.J_grip, np.array(safe.v_m_s))
         out, guarded = self._speed_guard(kin_ref, out)
         if out.limited:
@@ -279,8 +278,7 @@ class AdmittanceController:
         self._q_ref = out.q_ref_next_rad
         self._t_last_step_s = t_s
         limits = LimitFlags(safe.speed_capped, safe.workspace_clipped, out.limited, out.status, guarded)
-        diag = Diagnostics(t_s=t_s, f_world_N=self._f, v_ref_m_s=out.v_achieved_m_s, p_world_grip=self._p_e, law=law,
-                           faults=Fault.NONE, holding=False, limits=limits, stages=stages)  # fmt: skip
+        diag = Diagnostics(t_s, self._f, out.v_achieved_m_s, self._p_e, law, Fault.NONE, False, limits, stages)
         return StepResult(Command(out.q_ref_next_rad, out.qd_ref_rad_s), diag)
 
     def _apply_stages(self, law: LawOutput, f: tuple[float, float, float]) -> LawOutput:

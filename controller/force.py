@@ -44,18 +44,20 @@ class ForcePreprocessor:
         self.planar = planar  # deadband on the horizontal and the vertical force separately (ALGORITHM.md §7)
         self.handle_mass_kg = handle_mass_kg
         self._weight_world_N = handle_mass_kg * G_WORLD_M_S2  # (3,) m_handle g_world
+        self._weight = tuple(self._weight_world_N.tolist())
         self._alpha = math.exp(-2.0 * math.pi * cfg.cutoff_hz * period_s)  # exact first-order discretisation
-        self._bias_N = np.zeros(3)
-        self._f_lp_N = np.zeros(3)
+        # The per-period state in plain floats: at 3 components numpy's per-call overhead is most of the cost.
+        self._bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # sensor frame [N]
+        self._f_lp: tuple[float, float, float] = (0.0, 0.0, 0.0)  # low-passed force, world frame [N]
 
     @property
     def bias_N(self) -> np.ndarray:
         """(3,) force bias in the sensor frame [N]."""
-        return self._bias_N.copy()
+        return np.array(self._bias)
 
     def reset(self) -> None:
         """Empty the low-pass filter (the bias is kept)."""
-        self._f_lp_N = np.zeros(3)
+        self._f_lp = (0.0, 0.0, 0.0)
 
     def tare(self, w_sensor: np.ndarray, R_world_sensor: np.ndarray) -> None:
         """Take the bias from a hands-off reading: bias = F - R_world_sensorᵀ m_handle g_world."""
@@ -68,13 +70,18 @@ class ForcePreprocessor:
         fault = self.check(w, age_s=0.0)
         if fault:
             raise SensorError(f"cannot tare on a bad reading ({fault.name}): w_sensor={w.tolist()}")
-        self._bias_N = w[:3] - R_world_sensor.T @ self._weight_world_N
+        self._bias = tuple((w[:3] - R_world_sensor.T @ self._weight_world_N).tolist())
         self.reset()
 
     def check(self, w_sensor: np.ndarray, age_s: float) -> Fault:
         """Fault flags of one (6,) reading of age `age_s` = t - t_sample: non-finite values, outside the sensor
         range, too old (or a NaN age), or from the future (age < -1 ns: the sensor's clock or stamp is wrong)."""
-        fault = 0  # a plain int until the end (IntFlag's `|` is slow Python code)
+        fault = self.check_flags(w_sensor, age_s)
+        return Fault(fault) if fault else Fault.NONE
+
+    def check_flags(self, w_sensor: np.ndarray, age_s: float) -> int:
+        """`check` as a plain int (the controller's 4 ms path: an IntFlag's `|` and `int()` run Python code)."""
+        fault = 0
         values = w_sensor.tolist()
         if len(values) != 6 or not all(map(math.isfinite, values)):
             fault |= _NONFINITE
@@ -88,21 +95,28 @@ class ForcePreprocessor:
             fault |= _STALE
         elif age_s < -_FUTURE_TOL_S:
             fault |= _TIME
-        return Fault(fault) if fault else Fault.NONE
+        return fault
 
     def update(self, w_sensor: np.ndarray, R_world_sensor: np.ndarray) -> ForceSample:
         """One period with a reading that passed `check`."""
-        f_raw = R_world_sensor @ (w_sensor[:3] - self._bias_N) - self._weight_world_N
-        a = self._alpha
-        self._f_lp_N = a * self._f_lp_N + (1.0 - a) * f_raw  # y[k] = a y[k-1] + (1-a) x[k]
-        f = self._f_lp_N
+        bx, by, bz = self._bias
+        fx, fy, fz = w_sensor[:3].tolist()
+        x, y, z = fx - bx, fy - by, fz - bz
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_world_sensor.tolist()
+        wx, wy, wz = self._weight
+        raw = (r00 * x + r01 * y + r02 * z - wx, r10 * x + r11 * y + r12 * z - wy, r20 * x + r21 * y + r22 * z - wz)
+        a, b = self._alpha, 1.0 - self._alpha
+        lx, ly, lz = self._f_lp
+        # y[k] = a y[k-1] + (1-a) x[k]
+        fx, fy, fz = self._f_lp = (a * lx + b * raw[0], a * ly + b * raw[1], a * lz + b * raw[2])
         if self.cfg.zero_below_deadband:
-            fx, fy, fz = f.tolist()
             dead = self.cfg.deadband_N
             if not self.planar:
                 if math.sqrt(fx * fx + fy * fy + fz * fz) < dead:
-                    f = np.zeros(3)
+                    fx = fy = fz = 0.0
             else:  # leaning on the handle must not let a horizontal residual creep through
-                f = np.array([0.0 if math.hypot(fx, fy) < dead else fx, 0.0 if math.hypot(fx, fy) < dead else fy,
-                              0.0 if abs(fz) < dead else fz])
-        return ForceSample(f, f_raw)
+                if math.hypot(fx, fy) < dead:
+                    fx = fy = 0.0
+                if abs(fz) < dead:
+                    fz = 0.0
+        return ForceSample(np.array((fx, fy, fz)), np.array(raw))

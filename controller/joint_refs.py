@@ -34,19 +34,28 @@ huge (>= 1e6) J as J = 0 (every joint brakes on its own; v_achieved reported as 
 failure brakes too; |v| above 10 m/s is scaled down to 10 m/s. All but the last set `limited`.
 A non-finite q_ref repeats the last output at rest (there is nothing else safe to send).
 
+Two implementations of the same step (`JointRefConfig.solver`): "box" (the default), compiled with numba
+(`_kernel`, the QP solved by box_qp.py's active set, exact to rounding; 7 against 14 µs a step, timeit), and any
+CasADi qpsol plugin through one Function of the same graph (`_build`; DAQP is the reference). They agree to the
+QP's tolerance (DAQP's primal_tol, ~1e-10 rad/s on a trajectory); tests/test_fast_path_equivalence.py holds the
+quick campaign to the reference's trials.
+
 `rescale(alpha)` shrinks the last step toward q_ref (the controller's final speed check, when the grip
 would move faster than the cap: the cap wins over the acceleration bound). Setting `fail_solves` makes
 every solve count as failed (fault injection: what a solver failure does, without needing one).
 """
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
+from numba import njit
 
 from controller.axis_qp import SOLVERS, check_joint_limits, qpsol_options
+from controller.box_qp import solve_box_qp
 from controller.errors import ConfigError, ControllerError, check
 
 _N_JOINTS = 6
@@ -54,13 +63,15 @@ _V_MAX_M_S = 10.0  # larger requests are scaled down to this (the IRB140 cannot 
 _INPUT_MAX = 1e6  # a q_ref or J entry this large (or non-finite) is bad input
 _BOUND_TOL = 1e-9  # [rad/s]: a speed this close to lo or hi counts as limited
 _VIOLATION_TOL = 1e-6  # [rad/s]: a solver answer further outside [lo, hi] is rejected
+_BOX_MAX_ITER = 50  # active-set iterations of the "box" solver (it needs at most a few; more means cycling)
+JOINT_REF_SOLVERS = ("box", *SOLVERS)
 
 
 @dataclass(frozen=True)
 class JointRefConfig:
     """Settings of the joint reference generator (defaults for the IRB140)."""
 
-    solver: str = "daqp"
+    solver: str = "box"  # "box": the compiled active set of box_qp.py; or a CasADi qpsol plugin (the reference: daqp)
     damping_m2: float = 1e-4  # lambda on |qd|² [m²]
     margin_rad: float = math.radians(5.0)  # references stay this far inside every joint limit [rad]
     speed_scale: float = 1.0  # s: fraction of qd_max allowed
@@ -69,7 +80,7 @@ class JointRefConfig:
     orientation_weight_m2: float = 100.0  # w: 1 rad/s of rotation costs like sqrt(w) m/s of position [m²]
 
     def __post_init__(self) -> None:
-        check.choice("solver", self.solver, SOLVERS)
+        check.choice("solver", self.solver, JOINT_REF_SOLVERS)
         for name in ("damping_m2", "brake_distance_rad", "accel_time_s", "orientation_weight_m2"):
             check.positive(name, getattr(self, name))
         check.non_negative("margin_rad", self.margin_rad, "rad")
@@ -109,25 +120,20 @@ class JointReferenceGenerator:
         self.cfg = cfg
         self._period_s = period_s
         self._accel_step = qd_max / cfg.accel_time_s * period_s  # (6,) largest speed change per period [rad/s]
-        function = _build(cfg, self._q_min, self._q_max, qd_max, period_s)
+        self._qd_max = qd_max
         # Inputs: P = [q_ref (6), J row-major (36), v (3)], qd_prev (6).
         self._p = np.zeros(45)
         self._q, self._v = self._p[0:6], self._p[42:45]
-        self._J_flat = self._p[6:42]
-        self._J = self._J_flat.reshape(6, 6)
+        self._J = self._p[6:42].reshape(6, 6)
         self._qd_prev = np.zeros(_N_JOINTS)
         # Outputs: qd (the QP's), lo, hi, info = [number of speeds at a bound, worst bound violation, largest |qd|,
         # 0 * sum(qd)], then q_next and qd after the safety net (used when the solve is accepted).
-        self._qd = np.zeros(_N_JOINTS)
-        self._lo, self._hi = np.zeros(_N_JOINTS), np.zeros(_N_JOINTS)
-        self._info = np.zeros(4)
-        self._q_next, self._qd_next = np.zeros(_N_JOINTS), np.zeros(_N_JOINTS)
-        self._buffer, self._eval = function.buffer()
-        for i, array in enumerate((self._p, self._qd_prev)):
-            self._buffer.set_arg(i, memoryview(array))
-        for i, array in enumerate((self._qd, self._lo, self._hi, self._info, self._q_next, self._qd_next)):
-            self._buffer.set_res(i, memoryview(array))
-        self._function = function  # keeps the buffer's Function alive
+        self._out = np.zeros(34)  # one array (the compiled solver writes it in one argument), viewed as:
+        self._qd, self._lo, self._hi = self._out[0:6], self._out[6:12], self._out[12:18]
+        self._info = self._out[18:22]
+        self._q_next, self._qd_next = self._out[22:28], self._out[28:34]
+        self._solve = self._compiled_solver() if cfg.solver == "box" else self._casadi_solver()
+        self._solve()  # a first call here, not in the first period: it loads (or compiles) the compiled kernel
         self._q_last: np.ndarray | None = None
         self.fail_solves = False  # fault injection: treat every solve as failed
         self._status_last = "ok"
@@ -144,11 +150,11 @@ class JointReferenceGenerator:
                 f"expected q_ref (6,), J (6, 6), v (3,); got {q_ref_rad.shape}, {J_grip.shape}, {v_world_grip_ref.shape}"
             )
         self._q[:] = q_ref_rad
-        if not float(np.abs(self._q).max()) < _INPUT_MAX:  # False for NaN too
-            return self._hold()
-        bad_input = False
         self._J[:] = J_grip
-        if not float(np.abs(self._J_flat).max()) < _INPUT_MAX:
+        bad_input = False
+        if not float(np.abs(self._p[0:42]).max()) < _INPUT_MAX:  # q_ref and J at once (False for NaN too)
+            if not float(np.abs(self._q).max()) < _INPUT_MAX:
+                return self._hold()
             self._J[:] = 0.0
             bad_input = True
         vx, vy, vz = v_world_grip_ref.tolist()
@@ -162,13 +168,14 @@ class JointReferenceGenerator:
         try:
             if self.fail_solves:
                 raise RuntimeError("injected solver failure")
-            self._eval()
+            ok = self._solve()
+            n_at_bound, violation, qd_max, nan_check = self._info.tolist()
             # qrqp can report success with an answer outside the box (CasADi's fmax drops NaN, hence the NaN check).
             solved = (
-                self._buffer.ret() == 0
-                and self._info[1] <= _VIOLATION_TOL
-                and self._info[2] < _INPUT_MAX  # largest |qd|
-                and self._info[3] == 0.0  # 0 * sum(qd): NaN if any qd is NaN or infinite
+                ok
+                and violation <= _VIOLATION_TOL
+                and qd_max < _INPUT_MAX  # largest |qd|
+                and nan_check == 0.0  # 0 * sum(qd): NaN if any qd is NaN or infinite
             )
         except RuntimeError:  # never let a solver error reach the loop; lo, hi are stale then
             solved = False
@@ -180,10 +187,42 @@ class JointReferenceGenerator:
             q_next, qd = self._integrate(np.zeros(_N_JOINTS))
         self._qd_prev[:] = qd
         self._q_last = q_next
-        at_bound = bool(self._info[0] > 0.5) if solved else False
+        at_bound = solved and n_at_bound > 0.5
         status = "failed" if not solved else "bad_input" if bad_input else "limited" if at_bound else "ok"
         self._status_last = status
         return JointRefResult(q_next, qd, self._J[0:3] @ qd, status != "ok", status)
+
+    def _casadi_solver(self) -> Callable[[], bool]:
+        """One evaluation of the CasADi Function of `_build` into the output arrays; True if the solver succeeded."""
+        function = _build(self.cfg, self._q_min, self._q_max, self._qd_max, self._period_s)
+        buffer, evaluate = function.buffer()
+        for i, array in enumerate((self._p, self._qd_prev)):
+            buffer.set_arg(i, memoryview(array))
+        for i, array in enumerate((self._qd, self._lo, self._hi, self._info, self._q_next, self._qd_next)):
+            buffer.set_res(i, memoryview(array))
+
+        def solve() -> bool:
+            evaluate()
+            return buffer.ret() == 0
+
+        self._keep = (function, buffer)  # the buffer's Function stays alive
+        return solve
+
+    def _compiled_solver(self) -> Callable[[], bool]:
+        """The same step as `_build`'s Function, compiled (`_kernel`, box_qp.py), into the same output arrays."""
+        cfg, T = self.cfg, self._period_s
+        speed = cfg.speed_scale * self._qd_max
+        brake_step = speed**2 / (2.0 * cfg.brake_distance_rad) * T
+        constants = np.array([self._q_min + cfg.margin_rad, self._q_max - cfg.margin_rad, speed, self._accel_step,
+                              brake_step, brake_step * T, self._q_min, self._q_max,
+                              [1.0, 1.0, 1.0] + [cfg.orientation_weight_m2] * 3])  # (9, 6): see `_kernel`
+        work = np.zeros(48)  # H (6, 6), g, x
+        p, qd_prev, out = self._p, self._qd_prev, self._out
+
+        def solve() -> bool:
+            return _kernel(p, qd_prev, constants, cfg.damping_m2, T, _BOUND_TOL, _BOX_MAX_ITER, out, work) >= 0
+
+        return solve
 
     def _integrate(self, qd_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(q_next, qd) from the speeds qd: the safety net, clipped to [lo, hi], and q_next to the joint range
@@ -268,3 +307,51 @@ def _build(
         ["P", "qd_prev"],
         ["qd", "lo", "hi", "info", "q_next", "qd_next"],
     )
+
+
+@njit(cache=True)
+def _kernel(P, qd_prev, C, damping, period_s, bound_tol, max_iter, out, work) -> int:
+    """`_build`'s Function, compiled: the bounds, the QP (box_qp.solve_box_qp, started at qd_prev), the check and
+    the safety net, operation for operation as in the graph (only the QP's own arithmetic differs, to ~1e-16).
+    C rows: q_min + margin, q_max - margin, speed s qd_max, accel step a T, brake step a_b T, a_b T², q_min, q_max,
+    the weights W; `out` is the generator's output array (qd, lo, hi, info, q_next, qd_next), `work` holds H, g, x.
+    Returns the solver's iteration count (< 0: it failed; qd then holds a feasible point)."""
+    q_lo_margin, q_hi_margin, speed, accel_step, brake_step, brake_den, q_min, q_max, weights = (
+        C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7], C[8])
+    qd, lo, hi, info, q_next, qd_next = out[0:6], out[6:12], out[12:18], out[18:22], out[22:28], out[28:34]
+    H, g, x = work[0:36].reshape(6, 6), work[36:42], work[42:48]
+    q, v = P[0:6], P[42:45]
+    for i in range(6):
+        # cap(d) of `_build`: the speed from which the joint stops within d, slowing by a_b T per period
+        xd = max(q[i] - q_lo_margin[i], 0.0) / brake_den[i]
+        n = np.floor(np.sqrt(0.25 + 2.0 * xd) - 0.5)
+        f = min(max((xd - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0), 1.0)
+        lo_lim = -min(speed[i], brake_step[i] * (n + f))
+        xu = max(q_hi_margin[i] - q[i], 0.0) / brake_den[i]
+        n = np.floor(np.sqrt(0.25 + 2.0 * xu) - 0.5)
+        f = min(max((xu - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0), 1.0)
+        hi_lim = min(speed[i], brake_step[i] * (n + f))
+        lo[i] = min(max(qd_prev[i] - accel_step[i], lo_lim), hi_lim)
+        hi[i] = min(max(qd_prev[i] + accel_step[i], lo_lim), hi_lim)
+    # cost |J qd - [v; 0]|²_W + lambda |qd|² = qdᵀ (JᵀWJ + lambda I) qd - 2 (J_pᵀ v)ᵀ qd + const: H, g of ½ xᵀHx + gᵀx
+    for a in range(6):
+        for b in range(6):
+            s = 0.0
+            for r in range(6):
+                s += weights[r] * P[6 + 6 * r + a] * P[6 + 6 * r + b]
+            H[a, b] = 2.0 * s + (2.0 * damping if a == b else 0.0)
+        g[a] = -2.0 * (P[6 + a] * v[0] + P[12 + a] * v[1] + P[18 + a] * v[2])
+        x[a] = qd_prev[a]
+    status = solve_box_qp(H, g, lo, hi, x, max_iter)
+    n_limited, violation, x_max, x_sum = 0.0, 0.0, 0.0, 0.0
+    for i in range(6):
+        qd[i] = x[i]
+        n_limited += (x[i] - lo[i] <= bound_tol) + (hi[i] - x[i] <= bound_tol)
+        violation = max(violation, lo[i] - x[i], x[i] - hi[i])
+        x_max = max(x_max, abs(x[i]))
+        x_sum += x[i]
+        x_net = min(max(x[i], lo[i]), hi[i])
+        q_next[i] = min(max(q[i] + x_net * period_s, min(q_min[i], q[i])), max(q_max[i], q[i]))
+        qd_next[i] = (q_next[i] - q[i]) / period_s
+    info[0], info[1], info[2], info[3] = n_limited, violation, x_max, 0.0 * x_sum
+    return status

@@ -28,6 +28,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from controller.config import SafetyConfig
@@ -78,20 +79,27 @@ def allowed_speed(gap_m: float, period_s: float, decel_m_s2: float) -> float:
 
 
 def clip_to_box(
-    p: Vec3, v: Vec3, box_min: Vec3, box_max: Vec3, period_s: float, decel_m_s2: float
+    p: Sequence[float], v: Vec3, box_min: Vec3, box_max: Vec3, period_s: float, decel_m_s2: float
 ) -> tuple[Vec3, bool]:
-    """Per axis -allowed(p_i - min_i) <= v_i <= allowed(max_i - p_i): the reference slides along the faces."""
+    """Per axis -allowed(p_i - min_i) <= v_i <= allowed(max_i - p_i): the reference slides along the faces.
+    Inside the box both limits are >= 0, so only the one v_i moves toward can act: the other is not computed."""
     out = [0.0, 0.0, 0.0]
     for i in range(3):
-        hi = allowed_speed(box_max[i] - p[i], period_s, decel_m_s2)
-        lo = -allowed_speed(p[i] - box_min[i], period_s, decel_m_s2)
-        out[i] = max(min(v[i], hi), lo)
+        vi, up, down = v[i], box_max[i] - p[i], p[i] - box_min[i]
+        if vi > 0.0 and up >= 0.0 and down >= 0.0:
+            out[i] = min(vi, allowed_speed(up, period_s, decel_m_s2))
+        elif vi < 0.0 and up >= 0.0 and down >= 0.0:
+            out[i] = max(vi, -allowed_speed(down, period_s, decel_m_s2))
+        elif vi == 0.0 and up >= 0.0 and down >= 0.0:
+            out[i] = vi
+        else:  # beyond a face (or a NaN): both limits
+            out[i] = max(min(vi, allowed_speed(up, period_s, decel_m_s2)), -allowed_speed(down, period_s, decel_m_s2))
     clipped = out[0] != v[0] or out[1] != v[1] or out[2] != v[2]
     return (out[0], out[1], out[2]), clipped
 
 
 def clip_to_cylinder(
-    p: Vec3, v: Vec3, center_xy: tuple[float, float], radius_m: float, period_s: float, decel_m_s2: float
+    p: Sequence[float], v: Vec3, center_xy: tuple[float, float], radius_m: float, period_s: float, decel_m_s2: float
 ) -> tuple[Vec3, bool]:
     """Keep the horizontal distance to the cylinder's axis >= radius: the inward radial speed is
     at most allowed(distance - radius); tangential and vertical parts pass."""
@@ -109,7 +117,7 @@ def clip_to_cylinder(
 
 
 def clip_to_sphere(
-    p: Vec3, v: Vec3, center: Vec3, radius_m: float, period_s: float, decel_m_s2: float
+    p: Sequence[float], v: Vec3, center: Sequence[float], radius_m: float, period_s: float, decel_m_s2: float
 ) -> tuple[Vec3, bool]:
     """Keep |p - center| <= radius: the outward radial speed v.n is at most allowed(radius - distance).
 
@@ -164,10 +172,10 @@ class Safety:
 
     def limit_velocity(
         self,
-        p_ref: Vec3,
+        p_ref: Sequence[float],
         v: Vec3,
-        p_wrist: Vec3 | None = None,
-        p_shoulder: Vec3 | None = None,
+        p_wrist: Sequence[float] | None = None,
+        p_shoulder: Sequence[float] | None = None,
     ) -> SafeVelocity:
         """The velocity the reference at p_ref (wrist centre p_wrist, shoulder p_shoulder) may take this period;
         the cap is approached from the speed this method allowed last period (see `stop`)."""

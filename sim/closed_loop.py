@@ -35,6 +35,9 @@ from sim.ft_sensor import FtSensor, FtSensorConfig
 from sim.plant import Plant, PlantState
 
 
+_FORCE_LIMIT = int(Fault.FORCE_LIMIT)
+
+
 class End(enum.StrEnum):
     """How a trial ended (RUNNING while it goes on)."""
 
@@ -127,7 +130,8 @@ def plant_fault(plant: Plant, w_sensor: np.ndarray, limits: LoopLimits) -> LoopF
     if plant.joint_limit_violation_rad() > limits.joint_limit_tol_rad:
         return LoopFault.JOINT_LIMIT
     f_max = limits.max_sensor_force_N
-    if not (abs(w_sensor[0]) <= f_max and abs(w_sensor[1]) <= f_max and abs(w_sensor[2]) <= f_max):
+    fx, fy, fz = w_sensor[:3].tolist()  # plain floats: the same comparisons without numpy scalars
+    if not (abs(fx) <= f_max and abs(fy) <= f_max and abs(fz) <= f_max):
         return LoopFault.EXCESSIVE_FORCE
     return LoopFault.NONE
 
@@ -160,7 +164,7 @@ class ClosedLoop:
         self.plant, self.sensor, self.controller, self.operator = plant, sensor, controller, operator
         self.limits, self.injector = limits, injector
         self.time_limit_s = time_limit_s
-        T = plant.cfg.period_s
+        T = self._period_s = plant.cfg.period_s
         self._n_max = int(np.ceil((time_limit_s + limits.timeout_margin_s) / T - 1e-9)) if math.isfinite(time_limit_s) else -1
         self.t0_s = plant.data.time
         self.k = 0  # periods run
@@ -203,16 +207,18 @@ class ClosedLoop:
     @property
     def t_next_s(self) -> float:
         """The time of the next period."""
-        return self.t0_s + self.k * self.plant.cfg.period_s
+        return self.t0_s + self.k * self._period_s
 
     def period(self, f_hand_world_N: np.ndarray | None = None, enabled: bool = True) -> PeriodRecord:
         """One period. The operator's force, or `f_hand_world_N` when given (an external push; the operator is
         not stepped); `enabled` is the handle's enabling switch."""
-        k, t, state, plant = self.k, self.t_next_s, self.state, self.plant
+        k, state, plant, t0 = self.k, self.state, self.plant, self.t0_s
+        t = t0 + k * self._period_s  # t_next_s
         out = None
         if f_hand_world_N is None:
-            if self.operator is not None:
-                out = self.operator.step(t - self.t0_s, state.p_world_grip, state.v_world_grip)
+            operator = self.operator
+            if operator is not None:
+                out = operator.step(t - t0, state.p_world_grip, state.v_world_grip)
                 f_hand_world_N = out.force_world_N
             else:
                 f_hand_world_N = np.zeros(3)
@@ -225,7 +231,8 @@ class ClosedLoop:
             injector.before_step(k, t, self.controller)
         step = self.controller.step(meas)
         rec = PeriodRecord(k, t, state, out, meas.w_sensor, meas.t_sample_s, step)
-        self.state = plant.advance(step.command.q_ref_rad, step.command.qd_ref_rad_s, f_hand_world_N)
+        command = step.command
+        self.state = plant.advance(command.q_ref_rad, command.qd_ref_rad_s, f_hand_world_N)
         if injector is not None:
             injector.after_step(k, t, plant)
             self.state = plant.state()
@@ -235,8 +242,9 @@ class ClosedLoop:
     def status(self, rec: PeriodRecord) -> tuple[End, LoopFault]:
         """After the period `rec`: (FAULT, why), (RELEASED | TIMEOUT, NONE) or (RUNNING, NONE)."""
         fault = plant_fault(self.plant, self._w_physical, self.limits)  # the physical reading, not an injected one
-        if not fault and getattr(getattr(rec.step, "diag", None), "faults", Fault.NONE) & Fault.FORCE_LIMIT:
-            fault = LoopFault.FORCE_LIMIT  # (a controller of one's own may report no diagnostics)
+        # (a controller of one's own may report no diagnostics); int: an IntFlag `&` runs Python code, ~0.7 µs
+        if not fault and int(getattr(getattr(rec.step, "diag", None), "faults", 0)) & _FORCE_LIMIT:
+            fault = LoopFault.FORCE_LIMIT
         if fault:
             return End.FAULT, fault
         if rec.operator is not None and rec.operator.released:

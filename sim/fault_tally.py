@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from controller.types import fault_names
 from sim.loop import PeriodRecord
 
 AXIS_QP_FAILED = "fallback_solver_failed"  # controller.axis_qp's status of a failed solve
@@ -53,8 +54,6 @@ class FaultTally:
             self._t0_s = t_s
 
     def after_period(self, rec: PeriodRecord) -> None:
-        from controller.types import fault_names
-
         d = rec.step.diag
         if d.faults:
             self._fault_periods += 1

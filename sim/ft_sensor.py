@@ -8,6 +8,7 @@ exactly that, in code: sign flip, bias, Gaussian noise, quantisation, sample-and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -41,8 +42,8 @@ class FtSensor:
     def __init__(self, model: mujoco.MjModel, cfg: FtSensorConfig, rng: np.random.Generator) -> None:
         self._cfg = cfg
         self._rng = rng
-        self._adr_f = model.sensor("ft_force").adr[0]
-        self._adr_t = model.sensor("ft_torque").adr[0]
+        adr_f, adr_t = model.sensor("ft_force").adr[0], model.sensor("ft_torque").adr[0]
+        self._channels = np.r_[adr_f : adr_f + 3, adr_t : adr_t + 3]  # [F; T] in sensordata
         self._period_s = 1.0 / cfg.rate_Hz
         self._bias = np.concatenate([rng.normal(0, cfg.bias_force_N, 3), rng.normal(0, cfg.bias_torque_Nm, 3)])
         self._noise_std = np.array([cfg.force_noise_N] * 3 + [cfg.torque_noise_Nm] * 3)
@@ -57,11 +58,14 @@ class FtSensor:
         The sensor samples on its own 100 Hz grid; a read returns the newest sample taken by then (the
         sample is taken at the first read after its grid time, so the controller sees it at most one
         control period late). The wrench is MuJoCo's from the last physics step (about 1 ms old)."""
-        n = int(np.floor(t_s / self._period_s + 1e-6))
+        n = math.floor(t_s / self._period_s + 1e-6)
         if n > self._n_last:
             self._n_last = n
-            ideal = -np.concatenate([data.sensordata[self._adr_f : self._adr_f + 3], data.sensordata[self._adr_t : self._adr_t + 3]])
+            # The same operations as -[F; T] + bias + noise, rounded to the resolution (np.rint is what
+            # np.round does at 0 decimals), without the concatenation and np.round's Python wrapper: ~2 µs less
+            # per sample.
+            ideal = -data.sensordata[self._channels]
             noisy = ideal + self._bias + self._rng.normal(0.0, 1.0, 6) * self._noise_std
-            self._held = np.round(noisy / self._resolution) * self._resolution
+            self._held = np.rint(noisy / self._resolution) * self._resolution
             self._t_sample_s = t_s
         return self._held, self._t_sample_s

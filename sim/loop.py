@@ -54,8 +54,9 @@ def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = (), stop: Callable[[], str] 
     the controller on the far side of the link stopped answering); "" goes on."""
     T = loop.plant.cfg.period_s
     while True:
+        k, t_s = loop.k, loop.t_next_s
         for h in hooks:
-            h.before_period(loop.k, loop.t_next_s)
+            h.before_period(k, t_s)
         rec = loop.period()
         for h in hooks:
             h.after_period(rec)

@@ -74,9 +74,19 @@ class Plant:
         self.q_min_rad = self.model.jnt_range[:6, 0].copy()
         self.q_max_rad = self.model.jnt_range[:6, 1].copy()
         self._q_min_list, self._q_max_list = self.q_min_rad.tolist(), self.q_max_rad.tolist()
+        self._substeps = cfg.substeps
         self._jac_p = np.zeros((3, self.model.nv))
         self._pending: deque[tuple[np.ndarray, np.ndarray]] = deque()
-        self._f_hand = np.zeros(3)
+        # Views into self.data, made once: MjData's array properties build a new numpy view on every access
+        # (~0.1-0.3 µs each, several per period). MjData never reallocates, so the views stay live.
+        d = self.data
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._q6, self._qd6 = d.qpos[:6], d.qvel[:6]
+        self._ctrl_q, self._ctrl_qd = d.ctrl[:6], d.ctrl[6:12]
+        self._p_grip = d.site_xpos[self._grip]
+        self._p_handle_com = d.xipos[self._handle]
+        self._xfrc_handle = d.xfrc_applied[self._handle]
+        self._warning_counts = d.warning.number  # (mjNWARNING,) live view of the counters
 
     def reset(self, q_rad: np.ndarray, goal_xy: np.ndarray | None = None, start_xy: np.ndarray | None = None) -> PlantState:
         """Place the robot at rest at `q_rad` with the servo holding it; clear the delay line."""
@@ -90,56 +100,54 @@ class Plant:
             self.data.mocap_pos[self._start_mocap, :2] = start_xy
         q = np.asarray(q_rad, dtype=float).copy()
         self._pending = deque([(q, np.zeros(6))] * self.cfg.delay_periods)
-        self._f_hand = np.zeros(3)
         mujoco.mj_forward(self.model, self.data)
         return self.state()
 
     def state(self) -> PlantState:
         """The state after the last step. mj_step leaves positions computed before its final integration,
         so the kinematics are refreshed first (the grip would otherwise be one substep old)."""
-        d = self.data
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)
-        mujoco.mj_jacSite(self.model, d, self._jac_p, None, self._grip)
-        return PlantState(
-            d.time,
-            d.qpos[:6].copy(),
-            d.qvel[:6].copy(),
-            d.site_xpos[self._grip].copy(),
-            self._jac_p @ d.qvel,
-        )
+        m, d, jac_p = self.model, self.data, self._jac_p
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jac_p, None, self._grip)
+        return PlantState(d.time, self._q6.copy(), self._qd6.copy(), self._p_grip.copy(), jac_p @ self._qvel)
 
     def advance(self, q_ref_rad: np.ndarray, qd_ref_rad_s: np.ndarray, f_hand_world_N: np.ndarray) -> PlantState:
         """Queue this period's references, apply the oldest to the servo, step one control period."""
-        self._pending.append((q_ref_rad, qd_ref_rad_s))
-        q_servo, qd_servo = self._pending.popleft()
-        d = self.data
-        d.ctrl[:6] = q_servo
-        d.ctrl[6:12] = qd_servo
-        self._f_hand = f_hand_world_N
+        pending = self._pending
+        pending.append((q_ref_rad, qd_ref_rad_s))
+        q_servo, qd_servo = pending.popleft()
+        self._ctrl_q[:] = q_servo
+        self._ctrl_qd[:] = qd_servo
         # The hand pushes at the grip point: a force at the handle's COM plus its moment about the COM.
-        # (xfrc_applied, unlike qfrc_applied/mj_applyFT, is seen by the force sensor.)
-        rx, ry, rz = d.site_xpos[self._grip] - d.xipos[self._handle]
-        fx, fy, fz = f_hand_world_N
-        d.xfrc_applied[self._handle] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
-        mujoco.mj_step(self.model, d, nstep=self.cfg.substeps)
+        # (xfrc_applied, unlike qfrc_applied/mj_applyFT, is seen by the force sensor.) Plain floats: the same
+        # subtractions and products as on numpy scalars, ~1.6 µs less per period.
+        gx, gy, gz = self._p_grip.tolist()
+        cx, cy, cz = self._p_handle_com.tolist()
+        rx, ry, rz = gx - cx, gy - cy, gz - cz
+        fx, fy, fz = f_hand_world_N.tolist() if isinstance(f_hand_world_N, np.ndarray) else f_hand_world_N
+        self._xfrc_handle[:] = (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
+        mujoco.mj_step(self.model, self.data, self._substeps)
         return self.state()
 
     def joint_limit_violation_rad(self) -> float:
         """How far (rad) the worst joint is beyond its range (0 when all are inside; a non-finite joint counts 0
         here: `is_finite` is the check for it). Plain floats: at six joints numpy's per-call overhead is most of
-        the cost (the same subtractions, so the same value)."""
+        the cost (the same subtractions, so the same value; `>` as `max` compares, so NaN never wins)."""
         worst = 0.0
-        for q, lo, hi in zip(self.data.qpos[:6].tolist(), self._q_min_list, self._q_max_list):
-            worst = max(worst, lo - q, q - hi)
+        for q, lo, hi in zip(self._q6.tolist(), self._q_min_list, self._q_max_list):
+            below, above = lo - q, q - hi
+            if below > worst:
+                worst = below
+            if above > worst:
+                worst = above
         return worst
 
     def is_finite(self) -> bool:
         """False once the state went non-finite or huge. MuJoCo resets the state itself when that happens
         (and raises a BADQACC/BADQPOS/BADQVEL warning), so the warning counters are what tells."""
-        d = self.data
-        warning = d.warning
+        counts = self._warning_counts.tolist()
         for w in _DIVERGENCE_WARNING_INDICES:
-            if warning[w].number:
+            if counts[w]:
                 return False
-        return all(map(math.isfinite, d.qpos.tolist())) and all(map(math.isfinite, d.qvel.tolist()))
+        return all(map(math.isfinite, self._qpos.tolist())) and all(map(math.isfinite, self._qvel.tolist()))

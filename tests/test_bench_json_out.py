@@ -107,6 +107,12 @@ def test_bench_sim_out(run_cli, monkeypatch, tmp_path):
                                                      "met": stages["operator"] <= 5.0}
         assert f"{stages['controller']:10.1f}" in stdout
     assert "MISSED" in stdout or "MET" in stdout
+    w = r["warm_up"]  # the one-off costs, reported apart from the rates
+    assert w == result.warm_up._asdict() and set(w["controller_build_s"]) == {"VAF", "IAF-L"}
+    assert 0.0 < w["kinematics_build_s"] < 5.0 and 0.0 < w["plant_build_s"] < 5.0 and 0.05 < w["worker_imports_s"] < 60.0
+    assert all(0.0 < s < 5.0 for s in w["controller_build_s"].values())
+    assert 0.0 < w["kernels_cached_s"] < w["kernels_compile_s"] < 120.0  # numba's cache spares the compilation
+    assert f"worker imports {w['worker_imports_s']:.2f} s" in stdout
     env = r["targets"]["gym_env_steps_per_s"]
     assert env["value"] == r["gym_env"]["steps_per_s"] == result.env_steps_per_s > 0 and env["comparison"] == ">="
     assert last_json_line(stdout) == result.summary()

@@ -12,9 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import lsq_linear
 
-from controller.axis_qp import SOLVERS
 from controller.errors import ConfigError, ControllerError
-from controller.joint_refs import JointRefConfig, JointReferenceGenerator, JointRefResult
+from controller.joint_refs import JOINT_REF_SOLVERS, JointRefConfig, JointReferenceGenerator, JointRefResult
 
 Q_MIN = np.radians([-180.0, -90.0, -230.0, -200.0, -115.0, -400.0])
 Q_MAX = np.radians([180.0, 110.0, 50.0, 200.0, 115.0, 400.0])
@@ -277,15 +276,20 @@ def test_reset_restarts_from_rest() -> None:
     assert np.all(np.abs(res.qd_ref_rad_s) <= ACCEL_STEP + 1e-9)
 
 
-def test_safety_net_clips_a_wild_solver_answer(monkeypatch: pytest.MonkeyPatch) -> None:
-    gen = JointReferenceGenerator(CFG, Q_MIN, Q_MAX, QD_MAX, T)
-    real_eval = gen._eval
+@pytest.mark.parametrize("solver", ["box", "daqp"])
+def test_a_wild_or_crashing_solver_brakes_within_every_limit(monkeypatch: pytest.MonkeyPatch, solver: str) -> None:
+    """A solver answer far outside the bounds (as its own check reports it) is rejected like a crash: the joints
+    brake at the acceleration limit, and every limit holds."""
+    gen = JointReferenceGenerator(JointRefConfig(solver=solver), Q_MIN, Q_MAX, QD_MAX, T)
+    real_solve = gen._solve
 
-    def wild() -> None:
-        real_eval()
-        gen._qd[:] = 1e3  # far outside every bound
+    def wild() -> bool:
+        ok = real_solve()
+        gen._qd[:] = gen._q_next[:] = gen._qd_next[:] = 1e3  # far outside every bound...
+        gen._info[1] = 1e3 - float(gen._hi.max())  # ...as the check after the solve measures it
+        return ok
 
-    def crash() -> None:
+    def crash() -> bool:
         raise RuntimeError("solver crashed")
 
     for fake in (wild, crash):
@@ -297,18 +301,17 @@ def test_safety_net_clips_a_wild_solver_answer(monkeypatch: pytest.MonkeyPatch) 
             q = res.q_ref_next_rad
         qd_prev = res.qd_ref_rad_s
         assert qd_prev[0] > 0.3
-        monkeypatch.setattr(gen, "_eval", fake)
+        monkeypatch.setattr(gen, "_solve", fake)
         for _ in range(200):
             res = gen.step(q, jacobian(q), np.array([0.0, 0.1, 0.0]))
-            assert (res.limited or fake is wild) and np.all(res.q_ref_next_rad <= Q_MAX) and np.all(res.q_ref_next_rad >= Q_MIN)
+            assert res.limited and res.status == "failed"
+            assert np.all(res.q_ref_next_rad <= Q_MAX) and np.all(res.q_ref_next_rad >= Q_MIN)
             assert np.all(np.abs(res.qd_ref_rad_s - qd_prev) <= ACCEL_STEP + 1e-9)
             assert np.all(np.abs(res.qd_ref_rad_s) <= QD_MAX * (1 + 1e-12))
             assert res.q_ref_next_rad[0] <= Q_MAX[0] - CFG.margin_rad + 1e-12  # the caps still hold
-            if fake is crash:  # no answer at all: brake
-                assert np.all(np.abs(res.qd_ref_rad_s) <= np.abs(qd_prev) + 1e-12)
+            assert np.all(np.abs(res.qd_ref_rad_s) <= np.abs(qd_prev) + 1e-12)  # braking
             qd_prev, q = res.qd_ref_rad_s, res.q_ref_next_rad
-        if fake is crash:
-            assert not qd_prev.any()
+        assert not qd_prev.any()
         monkeypatch.undo()
 
 
@@ -339,7 +342,7 @@ def test_random_sequences_respect_every_limit(q0: np.ndarray, velocities: list[n
         qd_prev, q = qd, q_next
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", JOINT_REF_SOLVERS)
 def test_qp_matches_bounded_least_squares(solver: str) -> None:
     """Against scipy's BVLS on the same bounds; a solver answer outside them is caught (braking)."""
     rng = np.random.default_rng(5)

@@ -7,7 +7,12 @@ Four measurements, the first three printed with their medians:
    1 and 2 are also given per CPU second of this process, which other load on the machine does not change;
 3. campaign: trials per second of a small campaign with the given worker count (process start included);
 4. stages: one VAF and one IAF-L trial with each stage of the period timed (experiments/bench/stages.py), in µs
-   per 4 ms period, beside the per-stage targets.
+   per 4 ms period, beside the per-stage targets;
+5. warm-up, not in the rates above: the imports of a fresh worker process (a subprocess importing what a campaign
+   trial needs), the first call of the compiled (numba) kernels in such a process, loaded from numba's on-disk cache
+   and, with an empty cache, compiled, and building the kinematics, the plant and each technique's controller (its
+   CasADi Functions). A worker builds the kinematics and the plant once (cached in sim.trial), a controller per
+   trial; numba's cache (`cache=True`) keeps the compiled kernels across processes.
 Targets (issue #14): closed loop >= 100x real time (<= 40 µs per period), MuJoCo-only / closed loop <= 2,
 operator <= 5 µs per period, the controller's step <= 20 µs (its median and p99 are `vaf bench controller`'s; here
 its mean in the loop), the full campaign <= 40 s on 2 cores. Each is printed MET or MISSED.
@@ -19,10 +24,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -47,6 +55,21 @@ TARGET_ENV_STEPS_PER_S = 3000.0  # Gymnasium env, action_every=5, one core
 ENV_STEPS = 2000  # timed env steps (episodes restart as they end)
 STAGE_TECHNIQUES = ("VAF", "IAF-L")
 MUJOCO_SIM_S = 10.0  # simulated time per MuJoCo-only repetition
+# What a campaign worker imports before its first trial, then the first call of the compiled kernels (timed in a
+# fresh interpreter; it prints both times).
+_WARM_UP_CODE = """import time
+t0 = time.perf_counter()
+import sim.trial, controller.controller, human_model.operator, experiments.known_goal.campaign
+t1 = time.perf_counter()
+import numpy as np
+from controller.joint_refs import JointReferenceGenerator, JointRefConfig
+from controller.kinematics import Kinematics
+kin = Kinematics()
+gen = JointReferenceGenerator(JointRefConfig(solver="box"), *kin.limits, 0.004)
+t2 = time.perf_counter()
+gen.step(kin.home_q_rad, kin.compute(kin.home_q_rad).J_grip, np.zeros(3))
+print(t1 - t0, time.perf_counter() - t2)
+"""
 
 
 class Rtf(NamedTuple):
@@ -54,6 +77,17 @@ class Rtf(NamedTuple):
 
     wall: float
     cpu: float
+
+
+class WarmUp(NamedTuple):
+    """One-off costs before the first period [s]: not part of any rate above."""
+
+    worker_imports_s: float  # a fresh interpreter importing what a trial needs (the interpreter's own start excluded)
+    kernels_cached_s: float  # the first call of the compiled kernels in a fresh process, numba's cache filled
+    kernels_compile_s: float  # the same with an empty cache: the JIT compilation
+    kinematics_build_s: float
+    plant_build_s: float  # MjModel from the scene's XML, MjData
+    controller_build_s: dict[str, float]  # per STAGE_TECHNIQUES technique (its CasADi Functions)
 
 
 class Spread(NamedTuple):
@@ -82,6 +116,7 @@ class SimBench:
     full_campaign_trials: int  # trials of the default (thesis) campaign
     stages: tuple[StageTable, ...] = ()  # one per STAGE_TECHNIQUES
     env_steps_per_s: float = float("nan")  # vaf/ManualGuidance-v0, action_every=5, a constant IAF-L action
+    warm_up: WarmUp | None = None
 
     @property
     def full_campaign_s_estimated(self) -> float:
@@ -126,6 +161,16 @@ class SimBench:
         lines.append(f"(the timers themselves add {self.stages[0].timer_overhead_us_per_call:.2f} µs per timed call: "
                      f"{over} per period, included above)")
         return lines
+
+    def warm_up_lines(self) -> list[str]:
+        w = self.warm_up
+        if w is None:
+            return []
+        builds = ", ".join(f"{t} {s * 1e3:.1f} ms" for t, s in w.controller_build_s.items())
+        return [f"warm-up (once per process or trial, not in the rates above): worker imports {w.worker_imports_s:.2f} s; "
+                f"compiled kernels' first call {w.kernels_cached_s:.2f} s from numba's cache ({w.kernels_compile_s:.2f} s "
+                f"compiling, with an empty cache); kinematics {w.kinematics_build_s * 1e3:.1f} ms, plant "
+                f"{w.plant_build_s * 1e3:.1f} ms (both once per process); controller per trial: {builds}"]
 
     def target_lines(self) -> list[str]:
         return [f"{name:<40} {t.value:10.2f} {t.comparison} {t.limit:g}  {'MET' if t.met else 'MISSED'}"
@@ -174,6 +219,7 @@ class SimBench:
                                      for t, table in zip(STAGE_TECHNIQUES, self.stages)},
             "stage_timer_overhead_us_per_call": self.stages[0].timer_overhead_us_per_call if self.stages else None,
             "gym_env": {"action_every": 5, "steps": ENV_STEPS, "steps_per_s": self.env_steps_per_s},
+            "warm_up": None if self.warm_up is None else self.warm_up._asdict(),
             "targets": targets_json(self.targets),
         }
 
@@ -234,7 +280,37 @@ def measure(trials: int = 4, campaign_volunteers: int = 2, workers: int | None =
     small = cfg.with_experiment(volunteers=campaign_volunteers, reps=1)
     n, tps = campaign_trials_per_s(small, workers)
     return SimBench(trials, campaign_volunteers, workers, tuple(loop), tuple(bare), n, tps, cfg.experiment.n_trials,
-                    stage_tables(cfg), env_steps_per_s())
+                    stage_tables(cfg), env_steps_per_s(), warm_up())
+
+
+def warm_up() -> WarmUp:
+    """The one-off costs (module docstring, 5), each the best of 3 (the imports: one fresh interpreter each)."""
+    from controller.config import ControllerConfig
+    from controller.controller import AdmittanceController
+    from controller.kinematics import Kinematics
+    from sim.plant import Plant, PlantConfig
+
+    def best(f: Callable[[], object]) -> float:
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            f()
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    def fresh_process(env: dict[str, str]) -> tuple[float, float]:
+        out = subprocess.run([sys.executable, "-c", _WARM_UP_CODE], check=True, capture_output=True, text=True,
+                             env=os.environ | env).stdout.split()
+        return float(out[0]), float(out[1])
+
+    fresh_process({})  # fills numba's cache if it was empty
+    cached = [fresh_process({}) for _ in range(3)]
+    with tempfile.TemporaryDirectory() as empty:
+        compiled = fresh_process({"NUMBA_CACHE_DIR": empty})[1]
+    kin = Kinematics()
+    controllers = {t: best(lambda t=t: AdmittanceController(ControllerConfig.preset(t), kin)) for t in STAGE_TECHNIQUES}
+    return WarmUp(min(c[0] for c in cached), min(c[1] for c in cached), compiled, best(Kinematics),
+                  best(lambda: Plant(PlantConfig())), controllers)
 
 
 def env_steps_per_s(steps: int = ENV_STEPS) -> float:
@@ -287,6 +363,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<52} {values.median:9.1f} {values.min:9.1f} {values.max:9.1f}  {target}")
     print()
     print("\n".join(result.stage_lines()))
+    print("\n".join(result.warm_up_lines()))
     print()
     print("\n".join(result.target_lines()))
     print(json.dumps(result.summary()))
