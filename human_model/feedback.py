@@ -28,18 +28,22 @@ class DelayLine:
         if not delay_s >= 0.0:
             raise HumanModelError(f"delay_s={delay_s!r} must be >= 0 s")
         self.delay_s = delay_s
-        self._buf: deque[tuple[float, tuple[float, ...]]] = deque()
+        self._oldest: tuple[float, tuple[float, ...]] | None = None  # (time, sample): the one `read` gives
+        self._newer: deque[tuple[float, tuple[float, ...]]] = deque()  # the samples pushed after it, in order
 
     def push(self, t_s: float, sample: tuple[float, ...]) -> None:
-        self._buf.append((t_s, sample))
+        if self._oldest is None:
+            self._oldest = (t_s, sample)
+        else:
+            self._newer.append((t_s, sample))
 
     def read(self, t_s: float) -> tuple[float, ...]:
-        if not self._buf:
+        if self._oldest is None:
             raise HumanModelError("DelayLine.read before any push")
-        buf, t_old = self._buf, t_s - self.delay_s + _T_EPS_S
-        while len(buf) > 1 and buf[1][0] <= t_old:
-            buf.popleft()
-        return buf[0][1]
+        newer, t_old = self._newer, t_s - self.delay_s + _T_EPS_S
+        while newer and newer[0][0] <= t_old:
+            self._oldest = newer.popleft()
+        return self._oldest[1]
 
 
 class ReleaseMonitor:

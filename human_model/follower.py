@@ -69,24 +69,34 @@ class Follower:
         self._t_prev_s = t_s
         if self._released or t_s - self._t0_s >= self._time_limit_s:
             return self._release()
-        f = self._force_N * min_jerk_position(min((t_s - self._t0_s) / FORCE_RAMP_S, 1.0))
+        ramp = (t_s - self._t0_s) / FORCE_RAMP_S
+        f = self._force_N * min_jerk_position(1.0 if 1.0 < ramp else ramp)
         fx, fy = f * math.cos(self._heading), f * math.sin(self._heading)
+        if isinstance(p_world_grip, np.ndarray):
+            p_world_grip = p_world_grip.tolist()
+        if isinstance(v_world_grip, np.ndarray):
+            v_world_grip = v_world_grip.tolist()
         vx, vy = float(v_world_grip[0]), float(v_world_grip[1])
         self._felt.push(t_s, (fx, fy, vx, vy))
         ffx, ffy, fvx, fvy = self._felt.read(t_s)  # the own push and the motion, as felt
         speed = math.hypot(fvx, fvy)
         if speed >= MOVING_SPEED_M_PER_S:
             turn = math.remainder(math.atan2(fvy, fvx) - self._heading, 2.0 * math.pi)
-            self._heading += turn * min(dt / YIELD_S, 1.0)  # yield toward the felt motion
+            w = dt / YIELD_S
+            self._heading += turn * (1.0 if 1.0 < w else w)  # yield toward the felt motion
             self._still_s = 0.0
         elif t_s - self._t0_s > FORCE_RAMP_S + self._felt.delay_s:
             self._still_s += dt
-        self._resistance.update(dt, (ffx, ffy, 0.0), (fvx, fvy, 0.0))
+        # the felt |f| and |v| of the horizontal push and motion
+        self._resistance.feel(dt, math.sqrt(ffx * ffx + ffy * ffy), math.sqrt(fvx * fvx + fvy * fvy))
         travelled = math.dist(self._start, (float(p_world_grip[0]), float(p_world_grip[1])))
         if self._arrival.update(dt, self._resistance.log_value, travelled, True) or self._still_s >= STALL_S:
             return self._release()
-        force = np.array([math.cos(self._heading), math.sin(self._heading), 0.0]) * f
-        return FollowerOutput(force, False, FollowerDiagnostics(self._heading, self._resistance.value_Ns_per_m, "pushing"))
+        heading = self._heading
+        force = np.array((math.cos(heading) * f, math.sin(heading) * f, 0.0 * f))
+        # the NamedTuples built by tuple.__new__: the same tuples without the classes' Python-level __new__
+        diag = tuple.__new__(FollowerDiagnostics, (heading, self._resistance.value_Ns_per_m, "pushing"))
+        return tuple.__new__(FollowerOutput, (force, False, diag))
 
     def _release(self) -> FollowerOutput:
         self._released = True

@@ -6,6 +6,8 @@ felt (haptically delayed). Extremum seeking on it: the push direction carries a 
 pushed with (an efference copy, so the haptic delay is matched), which estimates g = d ln R / dθ.
 Turning at θ̇ = -k g moves the push toward lower resistance. When every direction feels the same,
 g averages to zero and the layer does nothing (statistically).
+Plain floats: this runs every 4 ms (a per-period min(a, b) is written `b if b < a else a`, the same value
+without the builtin's call).
 """
 
 from __future__ import annotations
@@ -35,12 +37,16 @@ class FeltResistance:
 
     def update(self, dt_s: float, f: tuple[float, ...], v: tuple[float, ...]) -> float | None:
         """Feel one sample (force f [N], velocity v [m/s], (3,)); return its ln R, or None if not moving."""
-        speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-        force = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-        if speed < MOVING_SPEED_M_PER_S or force < MIN_FELT_FORCE_N:
+        return self.feel(dt_s, math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]),
+                         math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+
+    def feel(self, dt_s: float, force_N: float, speed_m_s: float) -> float | None:
+        """`update` from the magnitudes |f| [N] and |v| [m/s] (a caller that has them already)."""
+        if speed_m_s < MOVING_SPEED_M_PER_S or force_N < MIN_FELT_FORCE_N:
             return None
-        log_r = math.log(force / speed)
-        self.log_value += (log_r - self.log_value) * min(dt_s / RESISTANCE_FILTER_S, 1.0)
+        log_r = math.log(force_N / speed_m_s)
+        w = dt_s / RESISTANCE_FILTER_S
+        self.log_value += (log_r - self.log_value) * (1.0 if 1.0 < w else w)
         return log_r
 
 
@@ -59,7 +65,8 @@ class SteadyPace:
 
     def update(self, dt_s: float, planned_speed_m_s: float) -> bool:
         if dt_s > 0.0:
-            w = min(dt_s / SPEED_FILTER_S, 1.0)
+            w = dt_s / SPEED_FILTER_S
+            w = 1.0 if 1.0 < w else w
             self._rate += ((planned_speed_m_s - self._speed) / dt_s - self._rate) * w
             self._speed = planned_speed_m_s
         steady = planned_speed_m_s > MOVING_SPEED_M_PER_S and abs(self._rate) < STEADY_RATE_PER_S * planned_speed_m_s
@@ -96,10 +103,12 @@ class ExtremumSeeker:
             self._log_r_slow = log_r
             return self.gradient
         high_pass = log_r - self._log_r_slow
-        self._log_r_slow += high_pass * min(dt_s / self.washout_s, 1.0)
+        w = dt_s / self.washout_s
+        self._log_r_slow += high_pass * (1.0 if 1.0 < w else w)
         if self.amp_rad > 0.0:
             demod = high_pass * dither_felt_rad * 2.0 / (self.amp_rad * self.amp_rad)
-            self.gradient += (demod - self.gradient) * min(dt_s / self.average_s, 1.0)
+            w = dt_s / self.average_s
+            self.gradient += (demod - self.gradient) * (1.0 if 1.0 < w else w)
         return self.gradient
 
 

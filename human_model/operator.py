@@ -19,6 +19,11 @@ Per period, from the TRUE handle state (p, v):
   5. the arm: f = sat(K_h(x_d - x) + B_h(v_d - v)) - m_hand a, plus force noise.
 Release: reach, at rest with the seen goal error within tolerance (held `REST_DWELL_S`); unknown
 goal, at rest after the felt arrival; any mode, at the task's time limit.
+
+Plain floats: `step` runs every 4 ms. Per period, what several stages need is worked out once (the felt
+speed and force, R̂, the plan's and the seen handle's offset from the column), a min(a, b) is written
+`b if b < a else a` (the same value without the builtin's call) and the phases are compared with
+module-level aliases of the `Phase` members (a member looked up on the enum class costs ~0.07 µs).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from __future__ import annotations
 import math
 import numbers
 from enum import StrEnum
+from math import atan2, cos, exp, hypot, isfinite, sin, sqrt
 from typing import NamedTuple
 
 import numpy as np
@@ -71,6 +77,7 @@ EAGER_MAX = 3.0  # unknown goal: turning gain multiplier when it feels heavy (fe
 RESISTANCE_PRIOR_NS_PER_M = 150.0
 TURNED_BACK_RAD = 0.5 * math.pi + 1e-6  # unknown goal: the easy way points back: more than a quarter turn away
 _CHOICE_STREAM = 0xC401  # the operator's random choices among probes that feel the same (own stream)
+_HALF_WAY_SPEED = min_jerk_speed_at_share(0.5)  # braking shape while half the stroke or more is left
 
 
 class Phase(StrEnum):
@@ -82,6 +89,9 @@ class Phase(StrEnum):
     STIFF = "stiff"  # stiff-arm back-and-forth
     RELEASED = "released"  # let go: done
     TIMEOUT = "timeout"  # let go at the time limit
+
+
+_CORRECT, _PROBE, _EXPLORE, _STOP = Phase.CORRECT, Phase.PROBE, Phase.EXPLORE, Phase.STOP  # for the period's checks
 
 
 class OperatorDiagnostics(NamedTuple):
@@ -96,16 +106,6 @@ class OperatorOutput(NamedTuple):
     force_world_N: np.ndarray  # (3,) force the hand applies at the grip [N]
     released: bool  # the hand let go: the trial is over
     diag: OperatorDiagnostics
-
-
-def _rotate(x: float, y: float, angle_rad: float) -> tuple[float, float]:
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
-    return c * x - s * y, s * x + c * y
-
-
-def _smoothstep(x: float) -> float:
-    """Minimum-jerk 0→1 ramp over x ∈ [0, 1]."""
-    return min_jerk_position(x)
 
 
 class Operator:
@@ -133,6 +133,8 @@ class Operator:
                              task.p_goal_world[1] + e * math.sin(err_angle))
         self.route_radius_m = task.keepout_radius_m + pp.safety_margin_m if task.keepout_radius_m > 0 else 0.0
         self.safe_radius_m = task.keepout_radius_m + 0.5 * pp.safety_margin_m
+        self._stiff, self._reach = stiff, task.mode == "reach"
+        self._has_column = task.keepout_radius_m > 0.0
         self.visual = DelayLine(pp.visual_delay_s)
         self.haptic = DelayLine(pp.haptic_delay_s)
         self.felt = FeltResistance(RESISTANCE_PRIOR_NS_PER_M)
@@ -191,7 +193,8 @@ class Operator:
         px, py, pz = p_world_handle
         vx, vy, vz = v_world_handle
         t = float(t_s)
-        if not all(map(math.isfinite, (t, px, py, pz, vx, vy, vz))):
+        if not (isfinite(t) and isfinite(px) and isfinite(py) and isfinite(pz)
+                and isfinite(vx) and isfinite(vy) and isfinite(vz)):
             raise HumanModelError(f"non-finite operator input at t_s={t_s!r}: p={p_world_handle!r}, "
                                   f"v={v_world_handle!r}")
         if self._t0 is None:
@@ -202,70 +205,85 @@ class Operator:
             if not dt > 0.0:
                 raise HumanModelError(f"t_s={t_s!r} must increase from step to step (previous {self._t_prev!r})")
         t_rel = t - self._t0  # type: ignore[operator]
-        if t_rel >= self.task.time_limit_s:
+        task, pp, arm = self.task, self.params, self.arm
+        if t_rel >= task.time_limit_s:
             return self._let_go(Phase.TIMEOUT)
         if dt > 0.0:
-            ax, ay, az = (vx - self._v_prev[0]) / dt, (vy - self._v_prev[1]) / dt, (vz - self._v_prev[2]) / dt
+            v_prev = self._v_prev
+            ax, ay, az = (vx - v_prev[0]) / dt, (vy - v_prev[1]) / dt, (vz - v_prev[2]) / dt
         else:
             ax = ay = az = 0.0
         self._t_prev, self._v_prev = t, (vx, vy, vz)
+        stiff = self._stiff
 
         # 1. perception
         plan = self._plan
         self.visual.push(t, (px, py, pz, plan[0], plan[1], plan[2]))
         sx, sy, sz, qx, qy, qz = self.visual.read(t)  # seen handle, own plan then
         fhx, fhy, fhz, vhx, vhy, vhz, dither_felt, tag_felt, phx, phy = self.haptic.read(t)
-        felt_speed = math.sqrt(vhx * vhx + vhy * vhy + vhz * vhz)
+        felt_speed = sqrt(vhx * vhx + vhy * vhy + vhz * vhz)
+        felt_force = sqrt(fhx * fhx + fhy * fhy + fhz * fhz)
         # 2. touch
-        log_r = self.felt.update(dt, (fhx, fhy, fhz), (vhx, vhy, vhz))
+        felt = self.felt
+        log_r = felt.feel(dt, felt_force, felt_speed)
         if log_r is not None:
             self.seeker.update(dt, log_r, dither_felt, self._listening)
             if tag_felt >= 0 and self.sweep is not None:
                 self.sweep.feel(int(tag_felt), log_r)
-        kappa = self.pace.update(dt, math.sqrt(fhx * fhx + fhy * fhy + fhz * fhz))
-        dither = self.seeker.dither_rad(t_rel)
+        kappa = self.pace.update(dt, felt_force)
+        r_felt = exp(felt.log_value)  # R̂ [N·s/m]
         # 3. plan; the intent waits for a handle that lags beyond what the arm can pull (peak force / K_h)
-        hx, hy = self.h_path[0], self.h_path[1]
-        lag = (qx - sx) * hx + (qy - sy) * hy
-        kappa *= min(max(1.0 - lag * self.arm.stiffness_N_per_m / self.arm.peak_force_N, 0.0), 1.0)
-        if self.phase is Phase.STIFF:
+        if stiff:
             dither = 0.0
             self._plan_stiff(t_rel)
-        elif self.task.mode == "reach":
-            dither = self._plan_reach(dt, kappa, dither)
         else:
-            # no visual target: the plan starts from where the hand feels the handle is now (the felt position
-            # extrapolated over the haptic delay, a forward model), never pulling it back onto an earlier plan
-            # (minimal intervention, Todorov & Jordan 2002)
-            tau = self.params.haptic_delay_s
-            plan[0], plan[1] = phx + vhx * tau, phy + vhy * tau
-            dither = self._plan_unknown(dt, t_rel, kappa, dither, math.hypot(sx - self._p0[0], sy - self._p0[1]),
-                                        felt_speed)
+            dither = self.seeker.dither_rad(t_rel)
+            hx, hy = self.h_path[0], self.h_path[1]
+            lag = (qx - sx) * hx + (qy - sy) * hy
+            pull = 1.0 - lag * arm.stiffness_N_per_m / arm.peak_force_N
+            pull = 0.0 if 0.0 > pull else pull
+            kappa *= 1.0 if 1.0 < pull else pull
+            effort_speed = pp.preferred_force_N / r_felt  # what the preferred force buys: the plan never asks more
+            if self._reach:
+                dither = self._plan_reach(dt, kappa, dither, effort_speed)
+            else:
+                # no visual target: the plan starts from where the hand feels the handle is now (the felt position
+                # extrapolated over the haptic delay, a forward model), never pulling it back onto an earlier
+                # plan (minimal intervention, Todorov & Jordan 2002)
+                tau = pp.haptic_delay_s
+                plan[0], plan[1] = phx + vhx * tau, phy + vhy * tau
+                dither = self._plan_unknown(dt, t_rel, kappa, dither, effort_speed, sx, sy, felt_speed)
         sigma, (hx, hy, hz) = self.sigma_m_s, self.h
         self._listening = self.steady.update(dt, sigma)
         # 4. neural target
-        g = self.params.visual_gain_per_s
+        g = pp.visual_gain_per_s
         ex, ey, ez = qx - sx, qy - sy, qz - sz
-        if self.phase in (Phase.TRANSPORT, Phase.PROBE, Phase.EXPLORE, Phase.STOP):
+        phase = self.phase
+        if not stiff and phase is not _CORRECT:  # transport, probe, explore, stop
             ux, uy = self.h_path[0], self.h_path[1]
             along = ex * ux + ey * uy  # no hurrying to catch up with the plan: correct across its path only
             ex, ey = ex - along * ux, ey - along * uy
-        ex, ey = self._keep_clear(sx, sy, ex, ey, outer=False)  # nor correcting through the column
-        ex, ey = self._push_off(sx, sy, ex, ey)
-        r_hat = self.felt.value_Ns_per_m
-        if self.phase is Phase.STIFF:
+        if self._has_column:
+            cx, cy = task.keepout_center_xy
+            dx, dy = sx - cx, sy - cy
+            dist = hypot(dx, dy)
+            if dist < self.safe_radius_m:  # the handle is seen inside the half margin
+                ex, ey = self._keep_clear(dx, dy, dist, ex, ey, outer=False)  # nor correcting through the column
+                ex, ey = self._push_off(dx, dy, dist, ex, ey)
+        r_hat = r_felt
+        if stiff:
             # A co-contracted arm drives the stroke by its impedance: no effort pacing from the felt load and
             # (unless the task asks for it) no delayed visual correction, so that what oscillates in the
             # stability sweep is the robot coupled to a stiff arm, not the operator's own delayed loops.
             r_hat = RESISTANCE_PRIOR_NS_PER_M
-            if not self.task.stiff_arm_visual_correction:
+            if not task.stiff_arm_visual_correction:
                 g = 0.0
         vdx, vdy, vdz = sigma * hx + g * ex, sigma * hy + g * ey, sigma * hz + g * ez
-        lead = r_hat / self.arm.stiffness_N_per_m
+        lead = r_hat / arm.stiffness_N_per_m
         tx, ty, tz = self.tremor.step(dt)
         xd = (plan[0] + lead * vdx + tx, plan[1] + lead * vdy + ty, plan[2] + lead * vdz + tz)
         # 5. the arm
-        fx, fy, fz = self.arm.force(xd, (vdx, vdy, vdz), (px, py, pz), (vx, vy, vz), (ax, ay, az))
+        fx, fy, fz = arm.force(xd, (vdx, vdy, vdz), (px, py, pz), (vx, vy, vz), (ax, ay, az))
         nx, ny, nz = self.noise.step(dt)
         fx, fy, fz = fx + nx, fy + ny, fz + nz
         self.haptic.push(t, (fx, fy, fz, vx, vy, vz, dither, self._probe_tag, px, py))
@@ -273,10 +291,11 @@ class Operator:
             plan[0] += sigma * hx * dt
             plan[1] += sigma * hy * dt
             plan[2] += sigma * hz * dt
-        if self._release_due(dt, sx, sy, felt_speed):
+        if (phase is _CORRECT or phase is _STOP) and self._release_due(dt, sx, sy, felt_speed):
             return self._let_go(Phase.RELEASED)
-        diag = OperatorDiagnostics(np.array(xd), sigma, r_hat, np.array(self.h), self.phase.value)
-        return OperatorOutput(np.array((fx, fy, fz)), False, diag)
+        # the NamedTuples built by tuple.__new__: the same tuples without the classes' Python-level __new__
+        diag = tuple.__new__(OperatorDiagnostics, (np.array(xd), sigma, r_hat, np.array(self.h), phase._value_))
+        return tuple.__new__(OperatorOutput, (np.array((fx, fy, fz)), False, diag))
 
     # --- helpers -------------------------------------------------------------------------------
 
@@ -302,13 +321,15 @@ class Operator:
         else:
             self._start_sweep(self.heading_rad, came_rad=None)
 
-    def _plan_reach(self, dt: float, kappa: float, dither: float) -> float:
-        """Move the plan along the re-planned route; returns the dither actually applied [rad]."""
-        if self.phase is Phase.CORRECT:
+    def _plan_reach(self, dt: float, kappa: float, dither: float, effort_speed_m_s: float) -> float:
+        """Move the plan along the re-planned route; returns the dither actually applied [rad].
+        `effort_speed_m_s`: the speed the preferred force buys against the felt resistance."""
+        if self.phase is _CORRECT:
             self.sigma_m_s = 0.0
             return 0.0
         plan, (gx, gy), (cx, cy) = self._plan, self.goal_seen_xy, self.task.keepout_center_xy
-        hx, hy, remaining, self.side = route_step(plan[0], plan[1], gx, gy, cx, cy, self.route_radius_m, self.side)
+        x, y = plan[0], plan[1]
+        hx, hy, remaining, self.side = route_step(x, y, gx, gy, cx, cy, self.route_radius_m, self.side)
         if remaining <= GOAL_REACHED_M:
             self.phase = Phase.CORRECT
             plan[0], plan[1] = gx, gy
@@ -317,52 +338,76 @@ class Operator:
         pp = self.params
         dev = self.deviation_rad + dt * (-pp.haptic_gain_rad_per_s * self.seeker.gradient
                                          - self.deviation_rad / HAPTIC_RETURN_S)
-        self.deviation_rad = min(max(dev, -HAPTIC_MAX_DEVIATION_RAD), HAPTIC_MAX_DEVIATION_RAD)
-        fade = min(remaining / STEER_FADE_M, 1.0)
+        dev = -HAPTIC_MAX_DEVIATION_RAD if -HAPTIC_MAX_DEVIATION_RAD > dev else dev
+        self.deviation_rad = dev = HAPTIC_MAX_DEVIATION_RAD if HAPTIC_MAX_DEVIATION_RAD < dev else dev
+        fade = remaining / STEER_FADE_M
+        fade = 1.0 if 1.0 < fade else fade
         dither *= fade
-        hx, hy = self._clear_heading(plan[0], plan[1], *_rotate(hx, hy, pp.haptic_weight * self.deviation_rad * fade),
-                                     outer=False)
+        dx, dy = x - cx, y - cy  # the plan point from the column
+        dist = hypot(dx, dy)
+        turn = pp.haptic_weight * dev * fade  # the route's heading turned by the felt-easier deviation
+        c, s = cos(turn), sin(turn)
+        hx, hy = self._clear_heading(dx, dy, dist, c * hx - s * hy, s * hx + c * hy, outer=False)
         self.h_path = (hx, hy, 0.0)
-        hx, hy = self._clear_heading(plan[0], plan[1], *_rotate(hx, hy, dither), outer=False)
+        c, s = cos(dither), sin(dither)  # and the push by the dither
+        hx, hy = self._clear_heading(dx, dy, dist, c * hx - s * hy, s * hx + c * hy, outer=False)
         # cruise: the unloaded bell's peak, slowed by the pace, never above what the preferred force buys
-        cruise = min(kappa * MIN_JERK_PEAK_SPEED * self.length0_m / self.duration_s, self._effort_speed_m_s())
+        cruise = kappa * MIN_JERK_PEAK_SPEED * self.length0_m / self.duration_s
+        cruise = effort_speed_m_s if effort_speed_m_s < cruise else cruise
         # braking: the second half of a minimum-jerk bell of duration T0 peaking at the cruise speed
         stroke_m = cruise * self.duration_s / MIN_JERK_PEAK_SPEED
         shape_t = min_jerk_speed(self.tau) if self.tau < 0.5 else MIN_JERK_PEAK_SPEED
-        shape_d = min_jerk_speed_at_share(min(remaining / stroke_m, 0.5)) if stroke_m > 0.0 else 0.0
-        sigma = self._approach_limit(plan[0], plan[1], hx, hy, cruise / MIN_JERK_PEAK_SPEED * min(shape_t, shape_d))
+        if stroke_m > 0.0:
+            share = remaining / stroke_m
+            shape_d = _HALF_WAY_SPEED if share >= 0.5 else min_jerk_speed_at_share(share)
+        else:
+            shape_d = 0.0
+        shape = shape_d if shape_d < shape_t else shape_t
+        sigma = self._approach_limit(dx, dy, dist, hx, hy, cruise / MIN_JERK_PEAK_SPEED * shape)
         if dt > 0.0:
-            sigma = min(sigma, remaining / dt)  # never step past the goal
+            step_max = remaining / dt  # never step past the goal
+            sigma = step_max if step_max < sigma else sigma
         self.tau += kappa * dt / self.duration_s
         self.sigma_m_s, self.h = sigma, (hx, hy, 0.0)
         return dither
 
-    def _plan_unknown(self, dt: float, t_rel: float, kappa: float, dither: float, travelled_m: float,
-                      felt_speed_m_s: float) -> float:
+    def _plan_unknown(self, dt: float, t_rel: float, kappa: float, dither: float, effort_speed_m_s: float,
+                      seen_x: float, seen_y: float, felt_speed_m_s: float) -> float:
         """Probe a fan of directions, follow what feels easiest, stop once every way feels heavy; a stall is a
-        wall: turn away and probe again. Returns the dither actually applied [rad]."""
-        if self.phase is Phase.PROBE:
-            self._plan_probe(t_rel, kappa)
-            if self.phase is Phase.PROBE:
+        wall: turn away and probe again. Returns the dither actually applied [rad]. `effort_speed_m_s`: the
+        speed the preferred force buys against the felt resistance; (seen_x, seen_y): the handle as seen."""
+        if self.phase is _PROBE:
+            self._plan_probe(t_rel, kappa, effort_speed_m_s)
+            if self.phase is _PROBE:
                 return 0.0
         self._probe_tag = -1
         pp = self.params
-        if self.phase is Phase.EXPLORE:
+        if self.phase is _EXPLORE:
             # the heavier it feels compared with the easiest felt so far, the more eagerly it turns
             best = self.arrival.log_best
-            eager = 1.0 if best is None else min(math.exp(self.felt.log_value - best), EAGER_MAX)
+            if best is None:
+                eager = 1.0
+            else:
+                eager = exp(self.felt.log_value - best)
+                eager = EAGER_MAX if EAGER_MAX < eager else eager
             self.heading_rad -= dt * eager * pp.haptic_gain_rad_per_s * self.seeker.gradient
             plan, th = self._plan, self.heading_rad
-            ux, uy = self._clear_heading(plan[0], plan[1], math.cos(th), math.sin(th), outer=True)
-            at_wall = ux != math.cos(th) or uy != math.sin(th)
+            cx, cy = self.task.keepout_center_xy
+            dx, dy = plan[0] - cx, plan[1] - cy  # the plan point from the column
+            dist = hypot(dx, dy)
+            cos_th, sin_th = cos(th), sin(th)
+            ux, uy = self._clear_heading(dx, dy, dist, cos_th, sin_th, outer=True)
+            at_wall = ux != cos_th or uy != sin_th
             if at_wall:  # sliding along the column or the workspace edge: that is the heading now
-                self.heading_rad = math.atan2(uy, ux)
+                self.heading_rad = atan2(uy, ux)
             self.h_path = (ux, uy, 0.0)
-            self.h = (*self._clear_heading(plan[0], plan[1], *_rotate(self.h_path[0], self.h_path[1], dither),
-                                           outer=True), 0.0)
-            cruise = min(kappa * pp.explore_speed_m_per_s, self._effort_speed_m_s())
-            sigma = cruise * _smoothstep((t_rel - self.t_explore_s) / EXPLORE_RAMP_S)
-            self.sigma_m_s = self._approach_limit(plan[0], plan[1], self.h[0], self.h[1], sigma)
+            c, s = cos(dither), sin(dither)  # the push: the path's heading turned by the dither
+            hx, hy = self._clear_heading(dx, dy, dist, c * ux - s * uy, s * ux + c * uy, outer=True)
+            self.h = (hx, hy, 0.0)
+            cruise = kappa * pp.explore_speed_m_per_s
+            cruise = effort_speed_m_s if effort_speed_m_s < cruise else cruise
+            sigma = cruise * min_jerk_position((t_rel - self.t_explore_s) / EXPLORE_RAMP_S)  # 0→1 ramp
+            self.sigma_m_s = self._approach_limit(dx, dy, dist, hx, hy, sigma)
             ramped = t_rel - self.t_explore_s >= EXPLORE_RAMP_S
             pushing = ramped and self.sigma_m_s > 2.0 * REST_SPEED_M_PER_S
             if self.stall.update(dt, pushing, felt_speed_m_s, REST_SPEED_M_PER_S):
@@ -370,13 +415,14 @@ class Operator:
                 self._start_sweep(self.heading_rad + 0.5 * math.pi, came_rad=None)
                 self.sigma_m_s = 0.0
                 return 0.0
+            travelled_m = hypot(seen_x - self._p0[0], seen_y - self._p0[1])
             if self.arrival.update(dt, self.felt.log_value, travelled_m, ramped and not at_wall):
                 # it suddenly feels heavy: stop and probe around; the fan decides whether this is the goal
                 self._start_sweep(self.heading_rad + 0.5 * math.pi, came_rad=self.heading_rad)
                 self.sigma_m_s = 0.0
                 return 0.0
             return dither
-        self.sigma_m_s = self.stop_from_m_s * (1.0 - _smoothstep((t_rel - self.t_stop_s) / STOP_RAMP_S))
+        self.sigma_m_s = self.stop_from_m_s * (1.0 - min_jerk_position((t_rel - self.t_stop_s) / STOP_RAMP_S))
         return 0.0
 
     def _start_sweep(self, start_rad: float, came_rad: float | None) -> None:
@@ -396,25 +442,32 @@ class Operator:
     def _may_probe(self, heading_rad: float) -> bool:
         """A direction may be probed unless it points into the column, out of the workspace or at a wall."""
         x, y = self._plan[0], self._plan[1]
-        ux, uy = math.cos(heading_rad), math.sin(heading_rad)
-        return self._keep_clear(x, y, ux, uy, outer=True) == (ux, uy) and not self.walls.blocks(x, y, heading_rad)
+        cx, cy = self.task.keepout_center_xy
+        dx, dy = x - cx, y - cy
+        ux, uy = cos(heading_rad), sin(heading_rad)
+        return (self._keep_clear(dx, dy, hypot(dx, dy), ux, uy, outer=True) == (ux, uy)
+                and not self.walls.blocks(x, y, heading_rad))
 
-    def _plan_probe(self, t_rel: float, kappa: float) -> None:
+    def _plan_probe(self, t_rel: float, kappa: float, effort_speed_m_s: float) -> None:
         """Push the current probe's direction with its speed profile; at its end, take the next or decide."""
         sweep = self.sweep
         assert sweep is not None
-        if self._probe is None or t_rel - self._probe[2] >= self._probe_span_s:
+        probe = self._probe
+        if probe is None or t_rel - probe[2] >= self._probe_span_s:
             nxt = sweep.next_heading()
             if nxt is None:
                 self._end_sweep(t_rel)
                 return
-            self._probe = (nxt[0], nxt[1], t_rel)
-        index, heading, t0 = self._probe
-        plan = self._plan
-        ux, uy = self._clear_heading(plan[0], plan[1], math.cos(heading), math.sin(heading), outer=True)
+            probe = self._probe = (nxt[0], nxt[1], t_rel)
+        index, heading, t0 = probe
+        plan, (cx, cy) = self._plan, self.task.keepout_center_xy
+        dx, dy = plan[0] - cx, plan[1] - cy  # the plan point from the column
+        dist = hypot(dx, dy)
+        ux, uy = self._clear_heading(dx, dy, dist, cos(heading), sin(heading), outer=True)
         self.h = self.h_path = (ux, uy, 0.0)
-        cruise = min(kappa * self.params.explore_speed_m_per_s, self._effort_speed_m_s())
-        self.sigma_m_s = self._approach_limit(plan[0], plan[1], ux, uy, cruise * probe_shape(t_rel - t0))
+        cruise = kappa * self.params.explore_speed_m_per_s
+        cruise = effort_speed_m_s if effort_speed_m_s < cruise else cruise
+        self.sigma_m_s = self._approach_limit(dx, dy, dist, ux, uy, cruise * probe_shape(t_rel - t0))
         self._probe_tag = index if probe_listening(t_rel - t0) else -1
 
     def _end_sweep(self, t_rel: float) -> None:
@@ -437,22 +490,17 @@ class Operator:
         self.seeker.reset()
         self.stall.reset()
 
-    def _effort_speed_m_s(self) -> float:
-        """The speed the preferred force buys against the felt resistance: the plan never asks for more."""
-        return self.params.preferred_force_N / self.felt.value_Ns_per_m
-
-    def _approach_limit(self, x: float, y: float, hx: float, hy: float, sigma: float) -> float:
-        """Speed capped so that heading at the column, contact stays at least `CONTACT_TIME_S` away."""
-        task = self.task
-        if task.keepout_radius_m <= 0.0:
+    def _approach_limit(self, dx: float, dy: float, dist: float, hx: float, hy: float, sigma: float) -> float:
+        """Speed capped so that heading (hx, hy) at the column, contact stays at least `CONTACT_TIME_S` away;
+        (dx, dy): the plan point's offset from the column's axis, dist its length."""
+        if not self._has_column:
             return sigma
-        cx, cy = task.keepout_center_xy
-        dx, dy = x - cx, y - cy
-        dist = math.hypot(dx, dy)
         closing = -(hx * dx + hy * dy) / dist  # share of the heading that points at the column
         if closing <= 0.0:
             return sigma
-        return min(sigma, max(dist - task.keepout_radius_m, 0.0) / (CONTACT_TIME_S * closing))
+        gap = dist - self.task.keepout_radius_m
+        cap = (0.0 if 0.0 > gap else gap) / (CONTACT_TIME_S * closing)
+        return cap if cap < sigma else sigma
 
     def _plan_stiff(self, t_rel: float) -> None:
         """Back-and-forth of the task's amplitude and rate, faded in over one cycle; the plan is set directly."""
@@ -460,10 +508,14 @@ class Operator:
         w = 2.0 * math.pi * task.stiff_arm_freq_Hz
         ramp_s = 1.0 / task.stiff_arm_freq_Hz
         x = t_rel / ramp_s
-        amp = task.stiff_arm_amplitude_m * _smoothstep(x)
-        amp_rate = task.stiff_arm_amplitude_m * min_jerk_speed(x) / ramp_s
-        offset = amp * math.sin(w * t_rel)
-        rate = amp_rate * math.sin(w * t_rel) + amp * w * math.cos(w * t_rel)
+        if x < 1.0:  # the first cycle: the amplitude ramps up (minimum jerk)
+            amp = task.stiff_arm_amplitude_m * min_jerk_position(x)
+            amp_rate = task.stiff_arm_amplitude_m * min_jerk_speed(x) / ramp_s
+        else:
+            amp, amp_rate = task.stiff_arm_amplitude_m, 0.0
+        wave = sin(w * t_rel)
+        offset = amp * wave
+        rate = amp_rate * wave + amp * w * cos(w * t_rel)
         ux, uy, uz = task.stiff_arm_axis
         p0 = self._p0
         self._plan[:] = (p0[0] + offset * ux, p0[1] + offset * uy, p0[2] + offset * uz)
@@ -471,61 +523,56 @@ class Operator:
         sign = 1.0 if rate >= 0.0 else -1.0
         self.h = self.h_path = (sign * ux, sign * uy, sign * uz)
 
-    def _keep_clear(self, x: float, y: float, ux: float, uy: float, outer: bool) -> tuple[float, float]:
-        """Vector (ux, uy) at point (x, y) without its part into the column (inside the half margin) or,
-        if `outer`, out of the workspace."""
-        (cx, cy), task = self.task.keepout_center_xy, self.task
-        dx, dy = x - cx, y - cy
-        dist = math.hypot(dx, dy)
+    def _keep_clear(self, dx: float, dy: float, dist: float, ux: float, uy: float, outer: bool
+                    ) -> tuple[float, float]:
+        """Vector (ux, uy) at a point without its part into the column (inside the half margin) or, if `outer`,
+        out of the workspace; (dx, dy): the point's offset from the column's axis, dist its length."""
         if dist == 0.0:
             return ux, uy
         nx, ny = dx / dist, dy / dist
         radial = ux * nx + uy * ny
-        inward = task.keepout_radius_m > 0.0 and dist < self.safe_radius_m and radial < 0.0
-        outward = outer and dist > task.workspace_radius_m and radial > 0.0
+        inward = self._has_column and dist < self.safe_radius_m and radial < 0.0
+        outward = outer and dist > self.task.workspace_radius_m and radial > 0.0
         if inward or outward:
             return ux - radial * nx, uy - radial * ny
         return ux, uy
 
-    def _push_off(self, x: float, y: float, ex: float, ey: float) -> tuple[float, float]:
-        """Seen handle inside the half margin: add the outward error back to it (a correction away from the column)."""
-        task = self.task
-        if task.keepout_radius_m <= 0.0:
-            return ex, ey
-        cx, cy = task.keepout_center_xy
-        dx, dy = x - cx, y - cy
-        dist = math.hypot(dx, dy)
-        if dist >= self.safe_radius_m or dist == 0.0:
+    def _push_off(self, dx: float, dy: float, dist: float, ex: float, ey: float) -> tuple[float, float]:
+        """Seen handle inside the half margin (the caller checks that): add the outward error back to it (a
+        correction away from the column); (dx, dy): the seen handle's offset from the column's axis, dist its length."""
+        if dist == 0.0:
             return ex, ey
         depth = (self.safe_radius_m - dist) / dist
         return ex + depth * dx, ey + depth * dy
 
-    def _clear_heading(self, x: float, y: float, hx: float, hy: float, outer: bool) -> tuple[float, float]:
-        """Unit heading at (x, y) kept clear (`_keep_clear`). At a wall it slides along it, keeping the
+    def _clear_heading(self, dx: float, dy: float, dist: float, hx: float, hy: float, outer: bool
+                       ) -> tuple[float, float]:
+        """Unit heading at a point kept clear (`_keep_clear`). At a wall it slides along it, keeping the
         side it first slid to while it stays there (heading straight at the wall gives no side)."""
-        ux, uy = self._keep_clear(x, y, hx, hy, outer)
+        if (self._has_column and dist < self.safe_radius_m) or (outer and dist > self.task.workspace_radius_m):
+            ux, uy = self._keep_clear(dx, dy, dist, hx, hy, outer)
+        else:  # nothing to keep clear of here
+            ux, uy = hx, hy
         if ux == hx and uy == hy:
             self._slide_side = 0
             return hx, hy
-        cx, cy = self.task.keepout_center_xy
-        dist = math.hypot(x - cx, y - cy)
-        tx, ty = -(y - cy) / dist, (x - cx) / dist  # counter-clockwise tangent of the wall
+        tx, ty = -dy / dist, dx / dist  # counter-clockwise tangent of the wall
         along = ux * tx + uy * ty
         if self._slide_side == 0:
             self._slide_side = 1 if along >= 0.0 else -1
         if along * self._slide_side < 0.2:  # (nearly) head-on: keep sliding the same way
             return self._slide_side * tx, self._slide_side * ty
-        norm = math.hypot(ux, uy)
+        norm = hypot(ux, uy)
         return ux / norm, uy / norm
 
     def _release_due(self, dt: float, seen_x: float, seen_y: float, felt_speed: float) -> bool:
-        if self.phase is Phase.CORRECT:
+        """In the CORRECT and STOP phases only (the caller checks): let go once at rest with the seen goal error
+        within tolerance (reach), or at rest with the plan stopped (unknown goal), held `REST_DWELL_S`."""
+        if self.phase is _CORRECT:
             gx, gy = self.goal_seen_xy
-            close = math.hypot(gx - seen_x, gy - seen_y) <= self.params.tolerance_m
+            close = hypot(gx - seen_x, gy - seen_y) <= self.params.tolerance_m
             return self.release.update(dt, close and felt_speed < REST_SPEED_M_PER_S)
-        if self.phase is Phase.STOP:
-            return self.release.update(dt, self.sigma_m_s == 0.0 and felt_speed < REST_SPEED_M_PER_S)
-        return False
+        return self.release.update(dt, self.sigma_m_s == 0.0 and felt_speed < REST_SPEED_M_PER_S)
 
     def _let_go(self, phase: Phase) -> OperatorOutput:
         self.phase = phase

@@ -11,6 +11,9 @@ Pace. Minimum jerk (Flash & Hogan 1985): x = x0 + A(10τ³ - 15τ⁴ + 6τ⁵), 
 The first half of the bell runs on time (τ̇ = κ/T), the second half on the remaining distance (the
 speed the minimum-jerk profile has at that remaining share of the way), so the plan stops at the goal
 even when the route changed on the way. κ ∈ [κ_min, 1] is the effort limit (`EffortPace`).
+
+Plain floats: `route_step`, the pace and the minimum-jerk shapes run every 4 ms (there a min(a, b) is written
+`b if b < a else a` and a max(a, b) `b if b > a else a`, the same values without the builtins' calls).
 """
 
 from __future__ import annotations
@@ -23,12 +26,14 @@ import numpy as np
 MIN_JERK_PEAK_SPEED = 1.875  # max of 30τ²(1-τ)², at τ = 1/2
 PACE_MIN = 0.02  # κ never drops below this: the operator always creeps on
 FORCE_FILTER_S = 0.1  # the felt force is smoothed over this time before it sets the pace [s]
+_LOG_PACE_MIN = math.log(PACE_MIN)
 _TWO_PI = 2.0 * math.pi
 
 
 def min_jerk_position(tau: float) -> float:
     """Share of the way covered at phase τ ∈ [0, 1]."""
-    t = min(max(tau, 0.0), 1.0)
+    t = 0.0 if 0.0 > tau else tau
+    t = 1.0 if 1.0 < t else t
     return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 
 
@@ -60,7 +65,8 @@ _SHARE_DU, _SHARE_SPEED = _speed_at_share_table(1025)
 
 def min_jerk_speed_at_share(x: float) -> float:
     """Minimum-jerk speed (per A/T) when a share x of the way is covered (or left): symmetric in x ↔ 1-x."""
-    x = min(x, 1.0 - x)
+    left = 1.0 - x
+    x = left if left < x else x
     if x <= 0.0:
         return 0.0
     f = x ** (1.0 / 3.0) / _SHARE_DU
@@ -86,10 +92,12 @@ class EffortPace:
 
     def update(self, dt_s: float, felt_force_N: float) -> float:
         """Advance by dt with the felt force magnitude; return κ."""
-        self.force_N += (felt_force_N - self.force_N) * min(dt_s / FORCE_FILTER_S, 1.0)
-        self.log_pace += dt_s * self.rate_per_s * (1.0 - self.force_N / self.preferred_force_N)
-        self.log_pace = min(max(self.log_pace, math.log(PACE_MIN)), 0.0)
-        return math.exp(self.log_pace)
+        w = dt_s / FORCE_FILTER_S
+        self.force_N += (felt_force_N - self.force_N) * (1.0 if 1.0 < w else w)
+        log_pace = self.log_pace + dt_s * self.rate_per_s * (1.0 - self.force_N / self.preferred_force_N)
+        log_pace = _LOG_PACE_MIN if _LOG_PACE_MIN > log_pace else log_pace
+        self.log_pace = log_pace = 0.0 if 0.0 < log_pace else log_pace
+        return math.exp(log_pace)
 
 
 # --- route around the keep-out circle -----------------------------------------------------------
@@ -99,28 +107,39 @@ def _segment_blocked(px: float, py: float, gx: float, gy: float, cx: float, cy: 
     """Does the segment P→G pass strictly inside the circle (c, r)?"""
     dx, dy = gx - px, gy - py
     l2 = dx * dx + dy * dy
-    s = 0.0 if l2 == 0.0 else min(max(((cx - px) * dx + (cy - py) * dy) / l2, 0.0), 1.0)
+    if l2 == 0.0:
+        s = 0.0
+    else:
+        s = ((cx - px) * dx + (cy - py) * dy) / l2
+        s = 0.0 if 0.0 > s else s
+        s = 1.0 if 1.0 < s else s
     ex, ey = px + s * dx - cx, py + s * dy - cy
     return ex * ex + ey * ey < r * r * (1.0 - 1e-9)
 
 
-def _around(px: float, py: float, gx: float, gy: float, cx: float, cy: float, r: float, side: int
+def _around(dpx: float, dpy: float, dp: float, dgx: float, dgy: float, dg: float, r: float, side: int
             ) -> tuple[float, float, float, float]:
-    """Tangent - arc - tangent from P to G around the circle (c, r), counter-clockwise if side=+1.
+    """Tangent - arc - tangent from P to G around the circle of radius r, counter-clockwise if side=+1;
+    (dpx, dpy) and (dgx, dgy): P and G from the circle's center, dp and dg their lengths.
 
     Returns (heading x, heading y, length [m], arc angle [rad]). P and G must lie outside the circle.
     """
-    dp, dg = math.hypot(px - cx, py - cy), math.hypot(gx - cx, gy - cy)
-    th1 = math.atan2(py - cy, px - cx) + side * math.acos(min(r / dp, 1.0))  # leaves P's tangent here
-    th2 = math.atan2(gy - cy, gx - cx) - side * math.acos(min(r / dg, 1.0))  # joins G's tangent here
+    cos_p, cos_g = r / dp, r / dg
+    th1 = math.atan2(dpy, dpx) + side * math.acos(1.0 if 1.0 < cos_p else cos_p)  # leaves P's tangent here
+    th2 = math.atan2(dgy, dgx) - side * math.acos(1.0 if 1.0 < cos_g else cos_g)  # joins G's tangent here
     arc = (side * (th2 - th1)) % _TWO_PI
-    length = math.sqrt(max(dp * dp - r * r, 0.0)) + r * arc + math.sqrt(max(dg * dg - r * r, 0.0))
+    tangent_p, tangent_g = dp * dp - r * r, dg * dg - r * r  # squared tangent lengths
+    length = (math.sqrt(0.0 if 0.0 > tangent_p else tangent_p) + r * arc
+              + math.sqrt(0.0 if 0.0 > tangent_g else tangent_g))
     return -side * math.sin(th1), side * math.cos(th1), length, arc
 
 
-def _effective_radius(px: float, py: float, gx: float, gy: float, cx: float, cy: float, r: float) -> float:
-    """The route's radius, shrunk just inside P or G if one of them is closer to the column than r."""
-    return min(r, (1.0 - 1e-9) * math.hypot(px - cx, py - cy), (1.0 - 1e-9) * math.hypot(gx - cx, gy - cy))
+def _effective_radius(dp: float, dg: float, r: float) -> float:
+    """The route's radius, shrunk just inside P or G if one of them is closer to the column than r
+    (dp, dg: their distances from the column's axis)."""
+    rp, rg = (1.0 - 1e-9) * dp, (1.0 - 1e-9) * dg
+    r = rp if rp < r else r
+    return rg if rg < r else r
 
 
 def route_step(px: float, py: float, gx: float, gy: float, cx: float, cy: float, radius_m: float, side: int
@@ -131,17 +150,23 @@ def route_step(px: float, py: float, gx: float, gy: float, cx: float, cy: float,
     clear, else +1 (counter-clockwise) or -1, chosen once as the shorter way round. At the goal the
     heading is (0, 0).
     """
-    r = _effective_radius(px, py, gx, gy, cx, cy, radius_m)
-    if radius_m <= 0.0 or not _segment_blocked(px, py, gx, gy, cx, cy, r):
+    if radius_m > 0.0:
+        dpx, dpy, dgx, dgy = px - cx, py - cy, gx - cx, gy - cy  # P and G from the column
+        dp, dg = math.hypot(dpx, dpy), math.hypot(dgx, dgy)
+        r = _effective_radius(dp, dg, radius_m)
+        blocked = _segment_blocked(px, py, gx, gy, cx, cy, r)
+    else:
+        blocked = False
+    if not blocked:
         dx, dy = gx - px, gy - py
         dist = math.hypot(dx, dy)
         if dist == 0.0:
             return 0.0, 0.0, 0.0, side
         return dx / dist, dy / dist, dist, side
     if side == 0:
-        ccw, cw = _around(px, py, gx, gy, cx, cy, r, 1), _around(px, py, gx, gy, cx, cy, r, -1)
+        ccw, cw = _around(dpx, dpy, dp, dgx, dgy, dg, r, 1), _around(dpx, dpy, dp, dgx, dgy, dg, r, -1)
         side = 1 if ccw[2] <= cw[2] else -1
-    hx, hy, length, _ = _around(px, py, gx, gy, cx, cy, r, side)
+    hx, hy, length, _ = _around(dpx, dpy, dp, dgx, dgy, dg, r, side)
     return hx, hy, length, side
 
 
@@ -180,5 +205,5 @@ def plan_route(start_xy: tuple[float, float], goal_xy: tuple[float, float], cent
     """The shortest route from start to goal that stays outside the circle (center, radius_m)."""
     (sx, sy), (gx, gy), (cx, cy) = start_xy, goal_xy, center_xy
     _, _, length, side = route_step(sx, sy, gx, gy, cx, cy, radius_m, 0)
-    r = _effective_radius(sx, sy, gx, gy, cx, cy, radius_m) if side else radius_m
+    r = _effective_radius(math.hypot(sx - cx, sy - cy), math.hypot(gx - cx, gy - cy), radius_m) if side else radius_m
     return Route((sx, sy), (gx, gy), (cx, cy), r, side, length)

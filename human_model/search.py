@@ -45,7 +45,8 @@ def probe_shape(t_s: float) -> float:
     """Planned-speed profile of one probe, 0..1: a minimum-jerk ramp up, a hold, a ramp down."""
     if t_s <= 0.0 or t_s >= PROBE_DURATION_S:
         return 0.0
-    return min_jerk_position(min(t_s, PROBE_DURATION_S - t_s) / PROBE_RAMP_S)
+    rest_s = PROBE_DURATION_S - t_s
+    return min_jerk_position((rest_s if rest_s < t_s else t_s) / PROBE_RAMP_S)  # min(t_s, rest_s), without the call
 
 
 def probe_listening(t_s: float) -> bool:

@@ -7,6 +7,8 @@ target x_d, so the arm's stiffness turns it into force.
 Force noise: per axis a first-order (Ornstein–Uhlenbeck) process with corner `FORCE_NOISE_CORNER_HZ`
 and the volunteer's RMS. The random numbers come in blocks, drawn the same way whatever the inputs,
 so a seed fixes the whole noise trace.
+Both follow the control period dt; a period's float jitter changes dt in its last bits from step to step, so
+the coefficients are kept per dt value instead of being worked out again at each change.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 TREMOR_DAMPING_RATIO = 0.1  # half-power bandwidth ≈ 2ζ f0 ≈ 2 Hz at 10 Hz: a narrow peak
 FORCE_NOISE_CORNER_HZ = 3.0  # force fluctuations are mostly slow (< 5 Hz) [Hz]
 _BLOCK = 4096
+_MAX_PERIODS = 256  # distinct dt values whose coefficients are kept (then the table starts again)
 
 
 class NormalStream:
@@ -26,13 +29,14 @@ class NormalStream:
     def __init__(self, rng: np.random.Generator) -> None:
         self._rng = rng
         self._block: list[float] = []
-        self._i = 0
+        self._i = _BLOCK * 3  # next index into the block (at its end: the first take draws a block)
 
     def take3(self) -> tuple[float, float, float]:
-        if self._i + 3 > len(self._block):
+        i = self._i
+        if i + 3 > _BLOCK * 3:
             self._block = self._rng.standard_normal(_BLOCK * 3).tolist()
-            self._i = 0
-        i, b = self._i, self._block
+            i = 0
+        b = self._block
         self._i = i + 3
         return b[i], b[i + 1], b[i + 2]
 
@@ -46,30 +50,41 @@ class Tremor:
         self._normals = normals
         self._dt_s = 0.0
         self._a1 = self._a2 = self._b = 0.0
-        self._x1 = [0.0, 0.0, 0.0]  # x[k-1]
-        self._x2 = [0.0, 0.0, 0.0]  # x[k-2]
+        self._by_dt: dict[float, tuple[float, float, float]] = {}  # dt -> (a1, a2, b)
+        self._x1: tuple[float, ...] = (0.0, 0.0, 0.0)  # x[k-1]
+        self._x2: tuple[float, ...] = (0.0, 0.0, 0.0)  # x[k-2]
 
-    def _coefficients(self, dt_s: float) -> None:
+    def _coefficients(self, dt_s: float) -> tuple[float, float, float]:
+        """(a1, a2, b) of x[k] = a1 x[k-1] + a2 x[k-2] + b e[k] at period dt_s."""
         w0 = 2.0 * math.pi * self.freq_Hz * dt_s
         r = math.exp(-TREMOR_DAMPING_RATIO * w0)
         # pole angle that puts the spectral peak exactly at freq_Hz: for AR(2), cos ω_peak = cos θ (1 + r²)/(2r)
         theta = math.acos(math.cos(w0) * 2.0 * r / (1.0 + r * r))
         a1, a2 = 2.0 * r * math.cos(theta), -r * r
         var_per_unit_b2 = (1.0 - a2) / ((1.0 + a2) * ((1.0 - a2) ** 2 - a1 * a1))  # stationary AR(2) variance
-        self._a1, self._a2, self._b = a1, a2, self.amp_m / math.sqrt(var_per_unit_b2)
+        return a1, a2, self.amp_m / math.sqrt(var_per_unit_b2)
+
+    def _set_period(self, dt_s: float) -> None:
+        coefficients = self._by_dt.get(dt_s)
+        if coefficients is None:
+            coefficients = self._coefficients(dt_s)
+            if len(self._by_dt) >= _MAX_PERIODS:
+                self._by_dt.clear()
+            self._by_dt[dt_s] = coefficients
+        self._a1, self._a2, self._b = coefficients
         if self._dt_s == 0.0:  # start in the stationary state
             s = self.amp_m
-            self._x1 = [s * e for e in self._normals.take3()]
-            self._x2 = [s * e for e in self._normals.take3()]
+            self._x1 = tuple(s * e for e in self._normals.take3())
+            self._x2 = tuple(s * e for e in self._normals.take3())
         self._dt_s = dt_s
 
     def step(self, dt_s: float) -> tuple[float, float, float]:
         if dt_s != self._dt_s:
-            self._coefficients(dt_s)
+            self._set_period(dt_s)
         e = self._normals.take3()
         a1, a2, b, x1, x2 = self._a1, self._a2, self._b, self._x1, self._x2
         x = (a1 * x1[0] + a2 * x2[0] + b * e[0], a1 * x1[1] + a2 * x2[1] + b * e[1], a1 * x1[2] + a2 * x2[2] + b * e[2])
-        self._x2, self._x1 = x1, list(x)
+        self._x2, self._x1 = x1, x
         return x
 
 
@@ -81,15 +96,22 @@ class ForceNoise:
         self._normals = normals
         self._dt_s = 0.0
         self._alpha = self._gain = 0.0
-        self._n = [rms_N * e for e in normals.take3()]  # stationary start
+        self._by_dt: dict[float, tuple[float, float]] = {}  # dt -> (alpha, gain)
+        self._n: tuple[float, ...] = tuple(rms_N * e for e in normals.take3())  # stationary start
 
     def step(self, dt_s: float) -> tuple[float, float, float]:
         if dt_s != self._dt_s:
-            self._alpha = math.exp(-2.0 * math.pi * FORCE_NOISE_CORNER_HZ * dt_s)
-            self._gain = self.rms_N * math.sqrt(1.0 - self._alpha * self._alpha)
+            coefficients = self._by_dt.get(dt_s)
+            if coefficients is None:
+                alpha = math.exp(-2.0 * math.pi * FORCE_NOISE_CORNER_HZ * dt_s)
+                coefficients = (alpha, self.rms_N * math.sqrt(1.0 - alpha * alpha))
+                if len(self._by_dt) >= _MAX_PERIODS:
+                    self._by_dt.clear()
+                self._by_dt[dt_s] = coefficients
+            self._alpha, self._gain = coefficients
             self._dt_s = dt_s
         e = self._normals.take3()
         a, g, n = self._alpha, self._gain, self._n
         out = (a * n[0] + g * e[0], a * n[1] + g * e[1], a * n[2] + g * e[2])
-        self._n = list(out)
+        self._n = out
         return out

@@ -641,11 +641,12 @@ def _segment_force(seg: Segment, state: KinematicState, f_prev: np.ndarray, cfg:
 
 
 class Runner:
-    """Runs plans; shared kinematics (one instance for the controllers, one for the oracle)."""
+    """Runs plans; shared kinematics (one instance for the controllers, one for the oracle: Pinocchio, the reference
+    engine, so that the controller's default CasADi kinematics are checked against it too)."""
 
     def __init__(self, max_examples: int = 3) -> None:
         self.kin_ctl = Kinematics()
-        self.kin = Kinematics()
+        self.kin = Kinematics(engine="pinocchio")
         self.max_examples = max_examples
 
     def run(self, plan: Plan, limit: int | None = None) -> EpisodeResult:
