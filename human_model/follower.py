@@ -94,9 +94,8 @@ class Follower:
             return self._release()
         heading = self._heading
         force = np.array((math.cos(heading) * f, math.sin(heading) * f, 0.0 * f))
-        # the NamedTuples built by tuple.__new__: the same tuples without the classes' Python-level __new__
-        diag = tuple.__new__(FollowerDiagnostics, (heading, self._resistance.value_Ns_per_m, "pushing"))
-        return tuple.__new__(FollowerOutput, (force, False, diag))
+        diag = FollowerDiagnostics(heading, self._resistance.value_Ns_per_m, "pushing")
+        return FollowerOutput(force, False, diag)
 
     def _release(self) -> FollowerOutput:
         self._released = True

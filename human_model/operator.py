@@ -293,9 +293,8 @@ class Operator:
             plan[2] += sigma * hz * dt
         if (phase is _CORRECT or phase is _STOP) and self._release_due(dt, sx, sy, felt_speed):
             return self._let_go(Phase.RELEASED)
-        # the NamedTuples built by tuple.__new__: the same tuples without the classes' Python-level __new__
-        diag = tuple.__new__(OperatorDiagnostics, (np.array(xd), sigma, r_hat, np.array(self.h), phase._value_))
-        return tuple.__new__(OperatorOutput, (np.array((fx, fy, fz)), False, diag))
+        diag = OperatorDiagnostics(np.array(xd), sigma, r_hat, np.array(self.h), phase.value)
+        return OperatorOutput(np.array((fx, fy, fz)), False, diag)
 
     # --- helpers -------------------------------------------------------------------------------
 
