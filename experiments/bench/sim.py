@@ -61,13 +61,11 @@ _WARM_UP_CODE = """import time
 t0 = time.perf_counter()
 import sim.trial, controller.controller, human_model.operator, experiments.known_goal.campaign
 t1 = time.perf_counter()
-import numpy as np
 from controller.joint_refs import JointReferenceGenerator, JointRefConfig
 from controller.kinematics import Kinematics
 kin = Kinematics()
-gen = JointReferenceGenerator(JointRefConfig(solver="box"), *kin.limits, 0.004)
 t2 = time.perf_counter()
-gen.step(kin.home_q_rad, kin.compute(kin.home_q_rad).J_grip, np.zeros(3))
+gen = JointReferenceGenerator(JointRefConfig(solver="box"), *kin.limits, 0.004)  # its first call: in the constructor
 print(t1 - t0, time.perf_counter() - t2)
 """
 
