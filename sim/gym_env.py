@@ -224,14 +224,18 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
                 f"reward.oscillation_band_hz={reward.oscillation_band_hz!r} must be below the Nyquist frequency "
                 f"{0.5 / T:g} Hz of the control period"
             )
-        self._hp_sos = signal.butter(2, reward.oscillation_band_hz, btype="highpass", fs=1.0 / T, output="sos")[0]
+        b0, b1, b2, _, a1, a2 = signal.butter(2, reward.oscillation_band_hz, btype="highpass", fs=1.0 / T, output="sos")[0]
+        self._hp_coefficients = (float(b0), float(b1), float(b2), float(a1), float(a2))
         self._ended = True
 
     # --- action mapping ----------------------------------------------------------------------
 
     def parameters_of(self, action: np.ndarray) -> tuple[float, float]:
         """(m_xy [kg], d_xy [N·s/m]) an action sets; the action is clipped to [-1, 1] (`check_action`)."""
-        a = check_action(action)
+        return self._parameters(check_action(action))
+
+    def _parameters(self, a: np.ndarray) -> tuple[float, float]:
+        """`parameters_of` for an action `check_action` returned."""
         d = _log_scale(float(a[0]), *self.d_range_Ns_per_m)
         omega = _log_scale(float(a[1]), *self.bandwidth_range_rad_s)
         return d / omega, d
@@ -269,7 +273,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         )  # fmt: skip
         self._state: PlantState = self._loop.state
         self._f_world = np.zeros(3)
-        self._hp_state = np.zeros((2, 3))  # the biquad's two delay states, per axis
+        self._hp_state = [(0.0, 0.0)] * 3  # the biquad's two delay states, per axis
         self._params = (self._controller.law.last.m_xy_kg, self._controller.law.last.d_xy_Ns_per_m)
         self._ended = False
         info = {"t_s": 0.0, "position_error_m": self._position_error_m(), "volunteer": volunteer.to_dict()}
@@ -278,9 +282,9 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._ended:
             raise SimError("the episode has ended: call reset() before step()")
-        check_action(action)  # also when the action is ignored: a bad one is the agent's bug either way
+        a = check_action(action)  # also when the action is ignored: a bad one is the agent's bug either way
         if self._law is not None:
-            self._law.set_parameters(*self.parameters_of(action))
+            self._law.set_parameters(*self._parameters(a))
         w_rew = self.reward_weights
         loop, T = self._loop, self._plant.cfg.period_s
         periods, effort_J, osc_N2s = 0, 0.0, 0.0
@@ -296,9 +300,11 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
             self._state = nxt
             self._params = (diag.law.m_xy_kg, diag.law.d_xy_Ns_per_m)
             self._f_world = diag.f_world_N
-            f_high = self._high_pass(diag.f_world_N)
-            effort_J += abs(float(rec.operator.force_world_N @ (nxt.p_world_grip - state.p_world_grip)))
-            osc_N2s += float(f_high @ f_high) * T
+            hx, hy, hz = self._high_pass(diag.f_world_N.tolist())
+            (fx, fy, fz), (px, py, pz), (qx, qy, qz) = (rec.operator.force_world_N.tolist(), nxt.p_world_grip.tolist(),
+                                                        state.p_world_grip.tolist())
+            effort_J += abs(fx * (px - qx) + fy * (py - qy) + fz * (pz - qz))
+            osc_N2s += (hx * hx + hy * hy + hz * hz) * T
             if end:
                 break
         error_m = self._position_error_m()
@@ -385,14 +391,16 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         raise SimError(_NO_RENDERER)
 
 
-    def _high_pass(self, x: np.ndarray) -> np.ndarray:
-        """One sample of the oscillation high-pass (biquad, transposed direct form II)."""
-        b0, b1, b2, _, a1, a2 = self._hp_sos
-        z = self._hp_state
-        y = b0 * x + z[0]
-        z[0] = b1 * x - a1 * y + z[1]
-        z[1] = b2 * x - a2 * y
-        return y
+    def _high_pass(self, x: list[float]) -> tuple[float, float, float]:
+        """One sample (per axis) of the oscillation high-pass (biquad, transposed direct form II), in plain floats:
+        at 3 components numpy's per-call overhead was most of its cost."""
+        b0, b1, b2, a1, a2 = self._hp_coefficients
+        y = []
+        for i, (xi, (z0, z1)) in enumerate(zip(x, self._hp_state)):
+            yi = b0 * xi + z0
+            self._hp_state[i] = (b1 * xi - a1 * yi + z1, b2 * xi - a2 * yi)
+            y.append(yi)
+        return y[0], y[1], y[2]
 
     def _position_error_m(self) -> float:
         p = self._state.p_world_grip
