@@ -86,14 +86,14 @@ def clip_to_box(
     out = [0.0, 0.0, 0.0]
     for i in range(3):
         vi, up, down = v[i], box_max[i] - p[i], p[i] - box_min[i]
-        if vi > 0.0 and up >= 0.0 and down >= 0.0:
-            out[i] = min(vi, allowed_speed(up, period_s, decel_m_s2))
-        elif vi < 0.0 and up >= 0.0 and down >= 0.0:
-            out[i] = max(vi, -allowed_speed(down, period_s, decel_m_s2))
-        elif vi == 0.0 and up >= 0.0 and down >= 0.0:
-            out[i] = vi
-        else:  # beyond a face (or a NaN): both limits
+        if not (up >= 0.0 and down >= 0.0):  # beyond a face (or a NaN): both limits
             out[i] = max(min(vi, allowed_speed(up, period_s, decel_m_s2)), -allowed_speed(down, period_s, decel_m_s2))
+        elif vi > 0.0:
+            out[i] = min(vi, allowed_speed(up, period_s, decel_m_s2))
+        elif vi < 0.0:
+            out[i] = max(vi, -allowed_speed(down, period_s, decel_m_s2))
+        else:  # 0 (or NaN): no limit acts on it
+            out[i] = vi
     clipped = out[0] != v[0] or out[1] != v[1] or out[2] != v[2]
     return (out[0], out[1], out[2]), clipped
 
