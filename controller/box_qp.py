@@ -19,9 +19,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-MAX_N = 8  # largest problem the preallocated work arrays of a caller need to hold (joint_refs: 6)
-
-
 @njit(cache=True)
 def _solve_free(H: np.ndarray, g: np.ndarray, x: np.ndarray, state: np.ndarray, y: np.ndarray, L: np.ndarray) -> bool:
     """y_F = argmin over the free variables (state 0) with the others at x; y = x on W. False if H_FF is not

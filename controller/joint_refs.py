@@ -310,6 +310,16 @@ def _build(
 
 
 @njit(cache=True)
+def _cap(d: float, speed: float, brake_step: float, brake_den: float) -> float:
+    """cap(d) of `_build` (module docstring): the speed from which the joint stops within d, slowing by a_b T per
+    period; brake_step = a_b T, brake_den = a_b T²."""
+    x = max(d, 0.0) / brake_den
+    n = np.floor(np.sqrt(0.25 + 2.0 * x) - 0.5)
+    f = min(max((x - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0), 1.0)
+    return min(speed, brake_step * (n + f))
+
+
+@njit(cache=True)
 def _kernel(P, qd_prev, C, damping, period_s, bound_tol, max_iter, out, work) -> int:
     """`_build`'s Function, compiled: the bounds, the QP (box_qp.solve_box_qp, started at qd_prev), the check and
     the safety net, operation for operation as in the graph (only the QP's own arithmetic differs, to ~1e-16).
@@ -322,15 +332,8 @@ def _kernel(P, qd_prev, C, damping, period_s, bound_tol, max_iter, out, work) ->
     H, g, x = work[0:36].reshape(6, 6), work[36:42], work[42:48]
     q, v = P[0:6], P[42:45]
     for i in range(6):
-        # cap(d) of `_build`: the speed from which the joint stops within d, slowing by a_b T per period
-        xd = max(q[i] - q_lo_margin[i], 0.0) / brake_den[i]
-        n = np.floor(np.sqrt(0.25 + 2.0 * xd) - 0.5)
-        f = min(max((xd - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0), 1.0)
-        lo_lim = -min(speed[i], brake_step[i] * (n + f))
-        xu = max(q_hi_margin[i] - q[i], 0.0) / brake_den[i]
-        n = np.floor(np.sqrt(0.25 + 2.0 * xu) - 0.5)
-        f = min(max((xu - 0.5 * n * (n + 1.0)) / (n + 1.0), 0.0), 1.0)
-        hi_lim = min(speed[i], brake_step[i] * (n + f))
+        lo_lim = -_cap(q[i] - q_lo_margin[i], speed[i], brake_step[i], brake_den[i])
+        hi_lim = _cap(q_hi_margin[i] - q[i], speed[i], brake_step[i], brake_den[i])
         lo[i] = min(max(qd_prev[i] - accel_step[i], lo_lim), hi_lim)
         hi[i] = min(max(qd_prev[i] + accel_step[i], lo_lim), hi_lim)
     # cost |J qd - [v; 0]|²_W + lambda |qd|² = qdᵀ (JᵀWJ + lambda I) qd - 2 (J_pᵀ v)ᵀ qd + const: H, g of ½ xᵀHx + gᵀx
