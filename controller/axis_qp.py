@@ -54,11 +54,15 @@ J_p x within 1e-3 delta of the optimal one. (DAQP can stop on a working set whos
 lost accuracy -- H's eigenvalues span 2 mu to ~1e3, so pivots range over ~12 decades -- and report
 "optimal" for a point ~1e-6 rad off a bound it holds with a multiplier of ~500: feasible, stationary
 to 1e-13, but with B ~ 7e-4. Correct answers have B < 1e-9 on the bench trajectory.) A rejected
-answer is solved again, from a cold start, by other methods in turn (`retry_solvers`: qrqp, then
-DAQP in proximal-point mode) under the same test; `n_retries` counts the solves that needed them.
+answer is solved again, from a cold start, by other methods in turn (`retry_solvers`: after the compiled
+solver DAQP, after DAQP qrqp, then DAQP in proximal-point mode) under the same test; `n_retries` counts the
+solves that needed them.
 
-The problem is built once per solver as a CasADi Function (bounds, QP and post-processing in one graph)
-and called through `Function.buffer()` on preallocated numpy arrays.
+Solvers. The default, "active_set", is the compiled exact solver of axis_qp_kernel.py (null-space QR and a
+primal active set from dq = 0; ~2.5 µs a solve against DAQP's ~5.5 µs), which returns the same outputs as the
+CasADi graph below and applies the acceptance test itself. The CasADi qpsol plugins (SOLVERS) are its
+references and its retries: per solver the problem is built once as a CasADi Function (bounds, QP and
+post-processing in one graph) and called through `Function.buffer()` on preallocated numpy arrays.
 """
 
 import math
@@ -69,9 +73,12 @@ from typing import Any, NamedTuple
 import casadi as ca
 import numpy as np
 
+from controller.axis_qp_kernel import AxisQpKernel
 from controller.errors import ConfigError, ControllerError, check
 
-SOLVERS = ("daqp", "qrqp", "qpoases", "osqp")
+SOLVERS = ("daqp", "qrqp", "qpoases", "osqp")  # CasADi qpsol plugins
+# "active_set": the compiled exact solver of axis_qp_kernel.py (the default); the CasADi plugins are its references
+AXIS_SOLVERS = ("active_set", *SOLVERS)
 NLP_SOLVERS = ("nlp-ipopt", "nlp-sqp")  # the same problem with the zones at exact kinematics (axis_nlp.py)
 _WARM_STARTED = ("qrqp", "qpoases", "osqp")  # solvers that use x0 / lam_x0 / lam_g0
 # DAQP for a last retry: proximal-point iterations (H + eps I per subproblem) and a finer
@@ -94,7 +101,7 @@ def retry_solvers(solver: str) -> tuple[tuple[str, dict[str, Any]], ...]:
     (not qpOASES: it prints a banner on its first solve, which would happen inside the loop)."""
     prox = qpsol_options("daqp")
     prox["daqp"] = prox["daqp"] | _DAQP_PROX_OPTIONS
-    first = "qrqp" if solver == "daqp" else "daqp"
+    first = "qrqp" if solver == "daqp" else "daqp"  # after the compiled solver: DAQP, then DAQP in proximal mode
     return (first, qpsol_options(first)), ("daqp", prox)
 
 
@@ -119,7 +126,7 @@ def qpsol_options(solver: str) -> dict[str, Any]:
 class AxisQpConfig:
     """Settings of the constrained-axis QP (defaults for the IRB140 and its handle)."""
 
-    solver: str = "daqp"
+    solver: str = "active_set"  # AXIS_SOLVERS or NLP_SOLVERS
     step_m: float = 0.03  # delta, look-ahead step of the grip [m]
     horizon_s: float = 0.05  # T_h: time to move delta at a brisk 0.6 m/s [s]
     mu: float = 1e-4  # regulariser on |dq|², misfit measured in steps delta [1/rad²]
@@ -133,7 +140,7 @@ class AxisQpConfig:
     hold_orientation: bool = True  # J_w dq = 0
 
     def __post_init__(self) -> None:
-        check.choice("solver", self.solver, SOLVERS + NLP_SOLVERS)
+        check.choice("solver", self.solver, AXIS_SOLVERS + NLP_SOLVERS)
         for name in ("step_m", "horizon_s", "mu", "reach_radius_m"):
             check.positive(name, getattr(self, name))
         for name in ("margin_rad", "column_radius_m"):
@@ -190,31 +197,47 @@ class AxisQp:
         check.positive("period_s", period_s, "s")
         check.less("period_s", period_s, "horizon_s", cfg.horizon_s, "s", strict=False)
         self.cfg = cfg
-        self._names, function, *retry_functions = _build(
-            cfg, q_min, q_max, qd_max, ((cfg.solver, qpsol_options(cfg.solver)), *retry_solvers(cfg.solver))
-        )
-        n_rows = function.size1_in(3)
+        compiled = cfg.solver == "active_set"
+        casadi_solvers = retry_solvers(cfg.solver)
+        if not compiled:
+            casadi_solvers = ((cfg.solver, qpsol_options(cfg.solver)), *casadi_solvers)
+        self._names, *functions = _build(cfg, q_min, q_max, qd_max, casadi_solvers)
         # Inputs: P = [q (6), J row-major (36), r (3), p_e (3), p_s (3)], x0, lam_x0, lam_g0.
         self._p = np.zeros(51)
         self._q, self._r = self._p[0:6], self._p[42:45]
         self._J = self._p[6:42].reshape(6, 6)
         self._pe, self._ps = self._p[45:48], self._p[48:51]
+        n_rows = functions[0].size1_in(3)
         self._x0, self._lam_x0, self._lam_g0 = np.zeros(6), np.zeros(6), np.zeros(n_rows)
         cold = (np.zeros(6), np.zeros(6), np.zeros(n_rows))  # the retries' start, never written
-        # Outputs (shared by all solves): dq, lam_x, lam_g, info (_N_INFO), flags.
-        self._dq, self._lam_x, self._lam_g = np.zeros(6), np.zeros(6), np.zeros(n_rows)
-        self._info = np.zeros(_N_INFO)
-        self._flags = np.zeros(len(self._names))
-        results = (self._dq, self._lam_x, self._lam_g, self._info, self._flags)
-        self._buffer, self._eval = function.buffer()
+        # Outputs (shared by all solves): dq, lam_x, lam_g, info (_N_INFO), flags; with the compiled solver, views
+        # of its output array, which the CasADi retries write into as well.
+        if compiled:
+            kernel = AxisQpKernel(cfg, q_min, q_max, qd_max)
+            assert kernel.names == self._names and kernel.layout.n_g == n_rows
+            self._dq, self._lam_x, self._lam_g = kernel.dq, kernel.lam_x, kernel.lam_g
+            self._info, self._flags = kernel.info, kernel.flags
+            call = _KernelCall(kernel, self._p)
+            call.evaluate()  # the first call loads (or compiles) the kernel: here, never in a control period
+            self._buffer, self._eval = call, call.evaluate
+            retry_functions = functions
+        else:
+            self._dq, self._lam_x, self._lam_g = np.zeros(6), np.zeros(6), np.zeros(n_rows)
+            self._info = np.zeros(_N_INFO)
+            self._flags = np.zeros(len(self._names))
+            self._buffer, self._eval = functions[0].buffer()
+            retry_functions = functions[1:]
         self._retries = tuple(f.buffer() for f in retry_functions)  # (buffer, evaluate) each
-        for buffer, args in ((self._buffer, (self._p, self._x0, self._lam_x0, self._lam_g0)),
-                             *((retry_buffer, (self._p, *cold)) for retry_buffer, _ in self._retries)):
+        inputs = [(retry_buffer, (self._p, *cold)) for retry_buffer, _ in self._retries]
+        if not compiled:
+            inputs.append((self._buffer, (self._p, self._x0, self._lam_x0, self._lam_g0)))
+        results = (self._dq, self._lam_x, self._lam_g, self._info, self._flags)
+        for buffer, args in inputs:
             for i, array in enumerate(args):
                 buffer.set_arg(i, memoryview(array))
             for i, array in enumerate(results):
                 buffer.set_res(i, memoryview(array))
-        self._functions = (function, *retry_functions, cold)  # keep the buffers' Functions and arrays alive
+        self._functions = (*functions, cold)  # keep the buffers' Functions and arrays alive
         self._warm_start = cfg.solver in _WARM_STARTED
         self.n_retries = 0  # solves whose first answer was rejected (diagnostics)
         self._v1_last = (1.0, 0.0, 0.0)  # returned when r is unusable before any good axis
@@ -297,6 +320,21 @@ class AxisQp:
         self._v1_last = fallback_axis(self._r, self.cfg.planar, self._v1_last)
         dq = np.zeros(_N_JOINTS) if dq_rad is None else dq_rad
         return AxisQpResult(np.array(self._v1_last), status, True, active, (perf_counter_ns() - t0) * 1e-3, dq)
+
+
+class _KernelCall:
+    """The compiled solver behind the interface of a CasADi Function's buffer: `evaluate()`, then `ret()`
+    (0 when the answer passed the kernel's own check, which is `_accepted`'s test)."""
+
+    def __init__(self, kernel: AxisQpKernel, p: np.ndarray) -> None:
+        self._solve, self._p = kernel.solve, p
+        self._code = 0
+
+    def evaluate(self) -> None:
+        self._code = self._solve(self._p)
+
+    def ret(self) -> int:
+        return self._code
 
 
 def fallback_axis(r: np.ndarray, planar: bool, v1_last: tuple[float, float, float]) -> tuple[float, float, float]:

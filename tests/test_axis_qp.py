@@ -12,7 +12,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog, lsq_linear, minimize
 
-from controller.axis_qp import SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
+from controller.axis_qp import AXIS_SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
 from controller.errors import ConfigError, ControllerError
 
 Q_MIN = np.radians([-180.0, -90.0, -230.0, -200.0, -115.0, -400.0])
@@ -564,7 +564,7 @@ def test_a_rejected_answer_is_solved_again_by_the_retry_solvers(monkeypatch: pyt
     qp = AxisQp(AxisQpConfig(), Q_MIN, Q_MAX, QD_MAX, PERIOD_S)
     good = qp.solve(q, J, r, p_e, p_s)
     assert good.status == "optimal" and qp.n_retries == 0
-    assert len(qp._retries) == 2  # qrqp, then DAQP in proximal-point mode
+    assert len(qp._retries) == 2  # after the compiled solver: DAQP, then DAQP in proximal-point mode
 
     def uncertified() -> None:  # feasible, but its gap bound says it may be 1e-3 above the optimum
         qp._info[:] = (0.0, 1.0, 0.0, 0.03, 0.0, 0.0, 1e-3)
@@ -609,13 +609,13 @@ def test_matches_scipy_slsqp_on_random_instances() -> None:
         assert np.allclose(res.dq_rad, ref.x, atol=1e-6), (res.dq_rad, ref.x)
 
 
-@pytest.mark.parametrize("solver", [s for s in SOLVERS if s != "daqp"])
+@pytest.mark.parametrize("solver", [s for s in AXIS_SOLVERS if s != "daqp"])
 def test_other_solvers_agree_with_daqp_or_say_they_failed(solver: str) -> None:
     rng = np.random.default_rng(3)
     tol = 1e-5 if solver == "osqp" else 1e-7  # OSQP is a first-order method
     n_agree = 0
     for planar in (True, False):
-        ref_qp, qp = make_qp(planar=planar), make_qp(solver=solver, planar=planar)
+        ref_qp, qp = make_qp(solver="daqp", planar=planar), make_qp(solver=solver, planar=planar)
         for _ in range(20):
             q, J, p_e, p_s = state(Q_MIN + rng.uniform(0.05, 0.95, 6) * (Q_MAX - Q_MIN))
             r = unit(rng.normal(size=3))

@@ -1,5 +1,8 @@
 """Time AxisQp.solve and JointReferenceGenerator.step, per QP solver, and AxisNlp.solve, per NLP solver.
 
+The compiled solvers are benchmarked as a pair: "active_set" times the compiled axis QP (axis_qp_kernel.py) with
+the joint references' compiled box QP ("box"); every CasADi plugin times both QPs.
+
 The grip is driven around the robot's column in the horizontal plane (z held), at up to 0.3 m/s:
 it sweeps +-70 deg about the base axis while its distance from the column axis swings between
 0.27 and 0.59 m, moved by the joint reference generator itself on the real Kinematics (a perfect
@@ -41,7 +44,7 @@ import casadi as ca
 import numpy as np
 
 from controller.axis_nlp import AxisNlp
-from controller.axis_qp import NLP_SOLVERS, SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
+from controller.axis_qp import AXIS_SOLVERS, NLP_SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
 from controller.casadi_kinematics import CasadiKinematics
 from controller.joint_refs import JointRefConfig, JointReferenceGenerator
 from controller.kinematics import Kinematics, KinematicsError
@@ -281,7 +284,8 @@ def bench_solver(
     results come second, for the angle comparison)."""
     limits = (*kin.limits, T_S)
     qp = AxisQp(AxisQpConfig(solver=solver), *limits)
-    gen = JointReferenceGenerator(JointRefConfig(solver=solver), *limits)
+    compiled = solver == "active_set"  # the compiled axis solver is paired with the compiled box QP
+    gen = JointReferenceGenerator(JointRefConfig(solver="box" if compiled else solver), *limits)
     statuses: dict[str, int] = {}
     active: dict[str, int] = {}
     qp_ns, ref_ns, n_limited = [], [], 0
@@ -525,7 +529,7 @@ def _print_nlp_rows(solver: str, res: NlpSolverResult) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    all_solvers = SOLVERS + NLP_SOLVERS
+    all_solvers = AXIS_SOLVERS + NLP_SOLVERS
     parser = argparse.ArgumentParser(prog="vaf bench qp", description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--calls", type=int, default=10_000, help="periods to record and replay (>= 1)")
     parser.add_argument("--states", type=int, default=1_000, help="random states, half near the column (>= 0)")
@@ -545,7 +549,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{', '.join(all_solvers)}; got {args.calls}, {args.states}, {nlp_calls}, {args.iter_sample}, {unknown}"
         )
     check_out_file(args.out)
-    qp_solvers = [s for s in solvers if s in SOLVERS]
+    qp_solvers = [s for s in solvers if s in AXIS_SOLVERS]
     nlp_solvers = [s for s in solvers if s in NLP_SOLVERS]
     kin = Kinematics()
     samples = record(kin, args.calls)

@@ -61,11 +61,14 @@ _WARM_UP_CODE = """import time
 t0 = time.perf_counter()
 import sim.trial, controller.controller, human_model.operator, experiments.known_goal.campaign
 t1 = time.perf_counter()
+from controller.axis_qp import AxisQp, AxisQpConfig
 from controller.joint_refs import JointReferenceGenerator, JointRefConfig
 from controller.kinematics import Kinematics
 kin = Kinematics()
 t2 = time.perf_counter()
-gen = JointReferenceGenerator(JointRefConfig(solver="box"), *kin.limits, 0.004)  # its first call: in the constructor
+# both compiled QPs; their first calls happen in the constructors
+gen = JointReferenceGenerator(JointRefConfig(solver="box"), *kin.limits, 0.004)
+axis = AxisQp(AxisQpConfig(solver="active_set"), *kin.limits, 0.004)
 print(t1 - t0, time.perf_counter() - t2)
 """
 
