@@ -212,8 +212,9 @@ class AxisQp:
         cold = (np.zeros(6), np.zeros(6), np.zeros(n_rows))  # the retries' start, never written
         # Outputs (shared by all solves): dq, lam_x, lam_g, info (_N_INFO), flags; with the compiled solver, views
         # of its output array, which the CasADi retries write into as well.
+        self.kernel: AxisQpKernel | None = None  # the compiled solver (also run by the controller's compiled period)
         if compiled:
-            kernel = AxisQpKernel(cfg, q_min, q_max, qd_max)
+            self.kernel = kernel = AxisQpKernel(cfg, q_min, q_max, qd_max)
             assert kernel.names == self._names and kernel.layout.n_g == n_rows
             self._dq, self._lam_x, self._lam_g = kernel.dq, kernel.lam_x, kernel.lam_g
             self._info, self._flags = kernel.info, kernel.flags

@@ -32,6 +32,7 @@ from controller.robot_limits import joint_limits
 
 T = TypeVar("T")
 
+ENGINES = ("compiled", "reference")  # ControllerConfig.engine
 THESIS_PRESETS = ("IAF-L", "IAF-M", "IAF-H", "VAF")  # the thesis's campaign (sec. 4.3)
 # beyond the thesis (controller/vaf.py, controller/intent_laws.py): its sec. 5.1 merge, a damping tensor, and the
 # intent-based laws of its related work (refs. [19] and [8])
@@ -182,6 +183,9 @@ class ControllerConfig:
     """Everything the controller needs; `ControllerConfig.preset(name)` gives the campaign's techniques."""
 
     period_s: float = 0.004  # control period T (250 Hz, the IRC5 interface) [s]
+    # "compiled": each period runs as one compiled call (controller/compiled_step.py) where it supports the
+    # configuration, the reference code otherwise and in every hold; "reference": always the reference code
+    engine: str = "compiled"
     force: ForceConfig = field(default_factory=ForceConfig)
     admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
     vaf: VafConfig = field(default_factory=VafConfig)
@@ -197,6 +201,7 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         check.positive("period_s", self.period_s)
+        check.choice("engine", self.engine, ENGINES)
         if self.admittance.law == "multi_goal":
             radius = self.safety.cylinder_radius_m if self.safety.keepout_cylinder else 0.0
             self.goal_inference.check_goals(self.safety.cylinder_center_xy_m, radius, self.vaf.goal_radius_m)

@@ -53,6 +53,7 @@ from controller import plugins
 from controller.admittance import AdmittanceFilter
 from controller.axis_nlp import AxisNlp
 from controller.axis_qp import NLP_SOLVERS, AxisQp
+from controller.compiled_step import GUARD_ITERATIONS, GUARD_SHRINK, CompiledPeriod, supports
 from controller.config import ControllerConfig
 from controller.errors import ControllerError, StateError
 from controller.force import ForcePreprocessor
@@ -70,8 +71,8 @@ _SENSOR_FAULTS = int(Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_
 _STATE_NONFINITE, _STATE_RANGE, _TRACKING = int(Fault.STATE_NONFINITE), int(Fault.STATE_RANGE), int(Fault.TRACKING)
 _STATE_UNUSABLE = _STATE_NONFINITE | _STATE_RANGE  # no kinematics at such a q
 _CLOCK, _FORCE_LIMIT, _SENSOR_BIAS = int(Fault.CLOCK), int(Fault.FORCE_LIMIT), int(Fault.SENSOR_BIAS)
-_GUARD_ITERATIONS = 8  # speed guard: rescaling attempts before it gives up and stands still
-_GUARD_SHRINK = 1e-6  # speed guard: aim this fraction below the cap
+# the speed guard's rescaling attempts before it gives up and stands still, and the fraction below the cap it aims
+_GUARD_ITERATIONS, _GUARD_SHRINK = GUARD_ITERATIONS, GUARD_SHRINK
 _F64 = np.dtype(np.float64)
 _REAL_KINDS = "iuf"  # numpy dtype kinds a measurement array may have (not bool, complex, object, str)
 
@@ -135,6 +136,8 @@ class AdmittanceController:
         self._f = np.zeros(3)
         self._law_out: LawOutput = self._law.last
         self._law_hold = getattr(self._law, "hold", None)  # optional (vaf.ParameterLaw)
+        self._compiled = CompiledPeriod(self) if config.engine == "compiled" and supports(self) else None
+        self._injected = False  # inject_solver_failure is on: the reference code runs every period
 
     @property
     def q_ref_rad(self) -> np.ndarray:
@@ -166,6 +169,7 @@ class AdmittanceController:
         if not (isinstance(t_s, int | float | np.floating) and not isinstance(t_s, bool) and math.isfinite(t_s)):
             raise ControllerError(f"t_s={t_s!r} must be a finite time [s]")
         t_s = float(t_s)
+        self._unpack()
         live = (
             not fresh
             and self._q_ref is not None
@@ -190,30 +194,66 @@ class AdmittanceController:
             self._monitor.reset()
         if self._tank is not None:
             self._tank.reset()
+        self._pack()
 
     def set_goal(self, goal_world: np.ndarray) -> None:
         """A new goal; the new task starts at the current grip position."""
         if self._q_ref is None:
             raise StateError("call reset(q_rad, goal_world, t_s) before set_goal()")
-        self._goal = _finite_vector("goal_world", goal_world, 3)
+        goal = _finite_vector("goal_world", goal_world, 3)
+        self._unpack()
+        self._goal = goal
         self._law.set_goal(self._p_e, self._goal)
+        self._pack()
 
     def tare(self, w_sensor: np.ndarray, q_rad: np.ndarray) -> None:
         """Remove the sensor bias from a hands-off reading taken at joint angles q_rad."""
         kin = self.kin.compute(_finite_vector("q_rad", q_rad, 6))
-        self._force.tare(_finite_vector("w_sensor", w_sensor, 6), kin.R_world_sensor)
+        w = _finite_vector("w_sensor", w_sensor, 6)
+        self._unpack()
+        self._force.tare(w, kin.R_world_sensor)
         self._bias_latched = False
+        self._pack()
+
+    def _unpack(self) -> None:
+        """Before the reference code runs: its objects up to date with the compiled periods' state."""
+        if self._compiled is not None:
+            self._compiled.unpack()
+
+    def _pack(self) -> None:
+        """After the reference code ran: the compiled periods' state from its objects."""
+        if self._compiled is not None:
+            self._compiled.pack()
 
     @property
     def bias_latched(self) -> bool:
         """The hands-off check found a bias (SENSOR_BIAS): the controller holds until `tare` is called."""
         return self._bias_latched
 
+    @property
+    def compiled(self) -> bool:
+        """Whether periods run compiled (ControllerConfig.engine, compiled_step.py) where they can."""
+        return self._compiled is not None
+
     def step(self, meas: Measurement) -> StepResult:
         """One control period."""
         if self._q_ref is None:
             raise StateError("call reset(q_rad, goal_world, t_s) before step()")
         parsed = _parse(meas)
+        compiled = self._compiled
+        if compiled is None:
+            return self._step(parsed)
+        if parsed is not None and not self._injected:
+            res = compiled.step(*parsed)
+            if res is not None:
+                return res
+        compiled.unpack()  # the period the compiled code refused (a hold, a retry...) runs here, on the same state
+        res = self._step(parsed)
+        compiled.pack()
+        return res
+
+    def _step(self, parsed: tuple[float, np.ndarray, float, np.ndarray, np.ndarray, bool] | None) -> StepResult:
+        """One control period of the reference code."""
         if parsed is None:
             return self._hold(self._t_prev_s, Fault.MALFORMED)
         t_s, w, t_sample_s, q, qd, enabled = parsed
@@ -318,6 +358,7 @@ class AdmittanceController:
         if self._axis_qp is not None:
             self._axis_qp.fail_solves = bool(axis_qp)
         self._joint_refs.fail_solves = bool(joint_refs)
+        self._injected = bool(axis_qp) or bool(joint_refs)
 
     def _clock(self, t_s: float) -> int:
         """CLOCK unless 0 < t - t_prev <= clock_max_gap_s (the first step after reset: any t >= the reset's)."""

@@ -132,6 +132,7 @@ class JointReferenceGenerator:
         self._qd, self._lo, self._hi = self._out[0:6], self._out[6:12], self._out[12:18]
         self._info = self._out[18:22]
         self._q_next, self._qd_next = self._out[22:28], self._out[28:34]
+        self.kernel_constants: np.ndarray | None = None  # "box" only: `_kernel`'s C
         self._solve = self._compiled_solver() if cfg.solver == "box" else self._casadi_solver()
         self._solve()  # a first call here, not in the first period: it loads (or compiles) the compiled kernel
         self._q_last: np.ndarray | None = None
@@ -216,6 +217,7 @@ class JointReferenceGenerator:
         constants = np.array([self._q_min + cfg.margin_rad, self._q_max - cfg.margin_rad, speed, self._accel_step,
                               brake_step, brake_step * T, self._q_min, self._q_max,
                               [1.0, 1.0, 1.0] + [cfg.orientation_weight_m2] * 3])  # (9, 6): see `_kernel`
+        self.kernel_constants = constants  # for the controller's compiled period (compiled_step.py)
         work = np.zeros(48)  # H (6, 6), g, x
         p, qd_prev, out = self._p, self._qd_prev, self._out
 

@@ -95,6 +95,7 @@ class Kinematics:
         if not mjcf_path.is_file():
             raise KinematicsError(f"robot model not found: {mjcf_path}")
         root = ET.parse(mjcf_path).getroot()
+        self.mjcf_path = mjcf_path
         self.model = pin.buildModelFromMJCF(str(mjcf_path))
         if self.model.nq != 6:
             raise KinematicsError(f"expected a 6-joint arm in {mjcf_path}, got nq={self.model.nq}")

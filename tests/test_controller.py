@@ -213,7 +213,8 @@ def test_vaf_with_every_stage_on():
     np.testing.assert_allclose(first.law.v1, to_goal, atol=0.05)  # at rest at the start: goal direction, QP-corrected
     res = rig.run(20.0 * to_goal, 60)
     d = res.diag
-    assert d.law.qp_status == "optimal" and d.law.qp_solve_us > 0.0
+    assert d.law.qp_status == "optimal"
+    assert d.law.qp_solve_us > 0.0 if not rig.ctl.compiled else math.isnan(d.law.qp_solve_us)  # not timed inside
     assert d.law.c > 0.99 and d.law.d_xy_Ns_per_m < 105.0
     assert 0.0 < d.law.s_bar < 1.0
     np.testing.assert_allclose(d.law.v1[2], 0.0, atol=1e-12)  # planar axis

@@ -113,7 +113,7 @@ def test_unknown_keys_are_rejected_listing_the_valid_ones():
     with pytest.raises(ConfigError) as exc:
         ControllerConfig.from_dict({"perod_s": 0.004})
     msg = str(exc.value)
-    assert "'perod_s'" in msg and "valid keys: period_s, force, admittance, vaf, safety, qp, joint_refs" in msg
+    assert "'perod_s'" in msg and "valid keys: period_s, engine, force, admittance, vaf, safety, qp, joint_refs" in msg
     with pytest.raises(ConfigError) as exc:
         ControllerConfig.loads("[vaf]\nd_minimum = 3.0\n")
     msg = str(exc.value)

@@ -5,8 +5,10 @@ at ±70° about the base axis (the straight line between them cuts through the c
 zone): its hand follows a minimum-jerk arc and pushes with a spring-damper toward it (force
 limited, with sensor noise and tremor), read by a 100 Hz sample-and-hold sensor in the sim's
 convention. The measured q is the previous period's q_ref (a perfect servo), on the real
-Kinematics. Each step is timed with perf_counter_ns; the QP time is the axis QP's own
-measurement of its solve call. The last line printed is a JSON object; --out FILE also writes the
+Kinematics. Each step is timed with perf_counter_ns, with the controller's default engine (the compiled
+period, controller/compiled_step.py) and with the reference code (ControllerConfig.engine = "reference");
+the QP time is the axis QP's own measurement of its solve call in the reference run (the compiled period
+does not time the QP inside it). The last line printed is a JSON object; --out FILE also writes the
 parameters, the statistics and the targets (met or not) to FILE as JSON. The garbage collector stays
 on and nothing is pinned, so p99 includes whatever else the machine is doing (on 2 shared cores,
 being preempted for one scheduler slice shows up as ~4 ms).
@@ -17,6 +19,7 @@ being preempted for one scheduler slice shows up as ~4 ms).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gc
 import json
 import math
@@ -67,10 +70,12 @@ class ControllerBench:
 
     periods: int
     seed: int
-    iaf_step: StepStats  # IAF-L controller step
-    vaf_step: StepStats  # VAF controller step, every stage on
-    qp: StepStats  # the axis QP's own measurement of its solve call, in the VAF run
-    qp_solves: int  # periods of the VAF run in which the axis QP ran
+    iaf_step: StepStats  # IAF-L controller step (the default engine: compiled)
+    vaf_step: StepStats  # VAF controller step, every stage on (compiled)
+    qp: StepStats  # the axis QP's own measurement of its solve call, in the VAF run of the reference code
+    qp_solves: int  # periods of that run in which the axis QP ran
+    iaf_reference_step: StepStats  # the same steps by the reference code
+    vaf_reference_step: StepStats
 
     @property
     def targets(self) -> dict[str, Target]:
@@ -89,6 +94,8 @@ class ControllerBench:
             "vaf_step_us_p99": self.vaf_step.p99_us,
             "qp_us_median": self.qp.median_us,
             "qp_us_p99": self.qp.p99_us,
+            "iaf_reference_step_us_median": self.iaf_reference_step.median_us,
+            "vaf_reference_step_us_median": self.vaf_reference_step.median_us,
         }
 
     def to_json(self) -> dict:
@@ -96,6 +103,8 @@ class ControllerBench:
             "iaf_step": self.iaf_step._asdict(),
             "vaf_step": self.vaf_step._asdict(),
             "axis_qp_solve": {**self.qp._asdict(), "solves": self.qp_solves},
+            "iaf_reference_step": self.iaf_reference_step._asdict(),
+            "vaf_reference_step": self.vaf_reference_step._asdict(),
             "targets": targets_json(self.targets),
         }
 
@@ -133,9 +142,9 @@ class ScriptedOperator:
         return f + self.rng.normal(0.0, NOISE_N, 3) + np.array([tremor, tremor, 0.0])
 
 
-def _replay(preset: str, periods: int, seed: int, kin: Kinematics) -> Timings:
+def _replay(preset: str, periods: int, seed: int, kin: Kinematics, engine: str = "compiled") -> Timings:
     rng = np.random.default_rng(seed)
-    ctl = AdmittanceController(ControllerConfig.preset(preset), kin)
+    ctl = AdmittanceController(dataclasses.replace(ControllerConfig.preset(preset), engine=engine), kin)
     theta = math.radians(ARC_DEG)
     q = kin.home_q_rad.copy()
     q[0] -= theta  # start: the home grip turned by -ARC_DEG about the base axis
@@ -189,14 +198,16 @@ def measure(periods: int = 10_000, seed: int = 0) -> ControllerBench:
     kin = Kinematics()
     iaf = _replay("IAF-L", periods, seed, kin)
     vaf = _replay("VAF", periods, seed, kin)
-    if vaf.qp_us.size == 0:
+    iaf_ref = _replay("IAF-L", periods, seed, kin, "reference")
+    vaf_ref = _replay("VAF", periods, seed, kin, "reference")
+    if vaf_ref.qp_us.size == 0:
         raise RuntimeError("the axis QP never ran: check the VAF preset")
 
     def stats(us: np.ndarray) -> StepStats:
         return StepStats(round(float(np.percentile(us, 50)), 2), round(float(np.percentile(us, 99)), 2))
 
-    return ControllerBench(periods, seed, stats(iaf.step_ns * 1e-3), stats(vaf.step_ns * 1e-3), stats(vaf.qp_us),
-                           int(vaf.qp_us.size))
+    return ControllerBench(periods, seed, stats(iaf.step_ns * 1e-3), stats(vaf.step_ns * 1e-3), stats(vaf_ref.qp_us),
+                           int(vaf_ref.qp_us.size), stats(iaf_ref.step_ns * 1e-3), stats(vaf_ref.step_ns * 1e-3))
 
 
 def run(periods: int = 10_000, seed: int = 0) -> dict:
@@ -218,10 +229,14 @@ def main(argv: list[str] | None = None) -> int:
         ("IAF-L step", result.iaf_step, ""),
         ("VAF step (all stages)", result.vaf_step,
          f"median <= {TARGET_VAF_STEP_MEDIAN_US:g}, p99 <= {TARGET_VAF_STEP_P99_US:g}"),
-        ("axis QP solve", result.qp, f"median <= {TARGET_QP_MEDIAN_US:g}"),
+        ("IAF-L step, reference", result.iaf_reference_step, ""),
+        ("VAF step, reference", result.vaf_reference_step, ""),
+        ("axis QP solve, reference", result.qp, f"median <= {TARGET_QP_MEDIAN_US:g}"),
     )
     for label, stats, target in rows:
-        print(f"{label:24s}{stats.median_us:>14.1f}{stats.p99_us:>12.1f}   {target}")
+        print(f"{label:26s}{stats.median_us:>12.1f}{stats.p99_us:>12.1f}   {target}")
+    for name, t in result.targets.items():
+        print(f"{name:26s}{t.value:>12.1f} {t.comparison} {t.limit:g}  {'MET' if t.met else 'MISSED'}")
     print(json.dumps(result.summary()))
     write_json_report(args.out, "bench controller", {"periods": args.periods, "seed": args.seed}, result)
     return 0
