@@ -37,6 +37,17 @@ class DelayLine:
         else:
             self._newer.append((t_s, sample))
 
+    def push_read(self, t_s: float, sample: tuple[float, ...]) -> tuple[float, ...]:
+        """`push(t_s, sample)` then `read(t_s)`, in one call (the operator's sight, every period)."""
+        if self._oldest is None:
+            self._oldest = (t_s, sample)
+        else:
+            self._newer.append((t_s, sample))
+        newer, t_old = self._newer, t_s - self.delay_s + _T_EPS_S
+        while newer and newer[0][0] <= t_old:
+            self._oldest = newer.popleft()
+        return self._oldest[1]
+
     def read(self, t_s: float) -> tuple[float, ...]:
         if self._oldest is None:
             raise HumanModelError("DelayLine.read before any push")

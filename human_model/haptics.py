@@ -7,7 +7,8 @@ pushed with (an efference copy, so the haptic delay is matched), which estimates
 Turning at θ̇ = -k g moves the push toward lower resistance. When every direction feels the same,
 g averages to zero and the layer does nothing (statistically).
 Plain floats: this runs every 4 ms (a per-period min(a, b) is written `b if b < a else a`, the same value
-without the builtin's call).
+without the builtin's call). `Operator.step` runs `FeltResistance.feel`, `ExtremumSeeker.update` and
+`SteadyPace.update` inlined (the same arithmetic in the same order, on these objects' state): change both.
 """
 
 from __future__ import annotations
@@ -60,16 +61,17 @@ class SteadyPace:
 
     def __init__(self) -> None:
         self.steady_for_s = 0.0
-        self._speed = 0.0
-        self._rate = 0.0
+        # the filter's state (public: Operator.step runs this update inlined, see operator.py)
+        self.speed_m_s = 0.0  # the planned speed last period [m/s]
+        self.rate_m_s2 = 0.0  # its smoothed rate of change [m/s²]
 
     def update(self, dt_s: float, planned_speed_m_s: float) -> bool:
         if dt_s > 0.0:
             w = dt_s / SPEED_FILTER_S
             w = 1.0 if 1.0 < w else w
-            self._rate += ((planned_speed_m_s - self._speed) / dt_s - self._rate) * w
-            self._speed = planned_speed_m_s
-        steady = planned_speed_m_s > MOVING_SPEED_M_PER_S and abs(self._rate) < STEADY_RATE_PER_S * planned_speed_m_s
+            self.rate_m_s2 += ((planned_speed_m_s - self.speed_m_s) / dt_s - self.rate_m_s2) * w
+            self.speed_m_s = planned_speed_m_s
+        steady = planned_speed_m_s > MOVING_SPEED_M_PER_S and abs(self.rate_m_s2) < STEADY_RATE_PER_S * planned_speed_m_s
         self.steady_for_s = self.steady_for_s + dt_s if steady else 0.0
         return self.steady_for_s >= STEADY_HOLD_S
 
@@ -84,12 +86,12 @@ class ExtremumSeeker:
         self.washout_s = 1.0 / freq_Hz  # high-pass corner well below the dither frequency
         self.average_s = 1.0 / freq_Hz  # the correlation is averaged over about one dither period
         self.gradient = 0.0  # estimate of d ln R / dθ
-        self._log_r_slow: float | None = None
+        self.log_r_slow: float | None = None  # the washout's low-pass of ln R (Operator.step runs `update` inlined)
 
     def reset(self) -> None:
         """Forget the gradient: a new heading starts without one (after a probing sweep)."""
         self.gradient = 0.0
-        self._log_r_slow = None
+        self.log_r_slow = None
 
     def dither_rad(self, t_s: float) -> float:
         return self.amp_rad * math.sin(self.omega_rad_s * t_s + self.phase_rad)
@@ -99,12 +101,12 @@ class ExtremumSeeker:
 
         Unsteady samples only reset the washout, so a speed transient never reads as a gradient.
         """
-        if self._log_r_slow is None or not steady:
-            self._log_r_slow = log_r
+        if self.log_r_slow is None or not steady:
+            self.log_r_slow = log_r
             return self.gradient
-        high_pass = log_r - self._log_r_slow
+        high_pass = log_r - self.log_r_slow
         w = dt_s / self.washout_s
-        self._log_r_slow += high_pass * (1.0 if 1.0 < w else w)
+        self.log_r_slow += high_pass * (1.0 if 1.0 < w else w)
         if self.amp_rad > 0.0:
             demod = high_pass * dither_felt_rad * 2.0 / (self.amp_rad * self.amp_rad)
             w = dt_s / self.average_s

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import numbers
 from enum import StrEnum
-from math import atan2, cos, exp, hypot, isfinite, sin, sqrt
+from math import atan2, cos, exp, hypot, isfinite, log, sin, sqrt
 from typing import NamedTuple
 
 import numpy as np
@@ -39,7 +39,18 @@ import numpy as np
 from human_model.arm import ArmImpedance
 from human_model.errors import HumanModelError
 from human_model.feedback import REST_SPEED_M_PER_S, DelayLine, ReleaseMonitor
-from human_model.haptics import ArrivalFeeler, ExtremumSeeker, FeltResistance, SteadyPace
+from human_model.haptics import (
+    MIN_FELT_FORCE_N,
+    MOVING_SPEED_M_PER_S,
+    RESISTANCE_FILTER_S,
+    SPEED_FILTER_S,
+    STEADY_HOLD_S,
+    STEADY_RATE_PER_S,
+    ArrivalFeeler,
+    ExtremumSeeker,
+    FeltResistance,
+    SteadyPace,
+)
 from human_model.params import VolunteerParams
 from human_model.search import (
     PROBE_DURATION_S,
@@ -48,11 +59,12 @@ from human_model.search import (
     ProbeSweep,
     StallDetector,
     Walls,
-    probe_listening,
     probe_shape,
 )
 from human_model.planner import (
+    FORCE_FILTER_S,
     MIN_JERK_PEAK_SPEED,
+    PACE_MIN,
     EffortPace,
     min_jerk_position,
     min_jerk_speed,
@@ -61,7 +73,7 @@ from human_model.planner import (
     route_step,
 )
 from human_model.task import Task
-from human_model.tremor import ForceNoise, NormalStream, Tremor
+from human_model.tremor import ForceNoise, NormalStream, Tremor, step_both
 
 MIN_MOVE_DURATION_S = 0.6  # the unloaded plan never takes less than this [s]
 HAPTIC_MAX_DEVIATION_RAD = math.radians(60.0)  # reach: largest felt-easier deviation from the route
@@ -78,6 +90,8 @@ RESISTANCE_PRIOR_NS_PER_M = 150.0
 TURNED_BACK_RAD = 0.5 * math.pi + 1e-6  # unknown goal: the easy way points back: more than a quarter turn away
 _CHOICE_STREAM = 0xC401  # the operator's random choices among probes that feel the same (own stream)
 _HALF_WAY_SPEED = min_jerk_speed_at_share(0.5)  # braking shape while half the stroke or more is left
+_LOG_PACE_MIN = math.log(PACE_MIN)  # (planner.EffortPace, inlined in `step`)
+_PROBE_LISTEN_END_S = PROBE_RAMP_S + PROBE_HOLD_S  # (search.probe_listening, inlined)
 
 
 class Phase(StrEnum):
@@ -135,6 +149,10 @@ class Operator:
         self.safe_radius_m = task.keepout_radius_m + 0.5 * pp.safety_margin_m
         self._stiff, self._reach = stiff, task.mode == "reach"
         self._has_column = task.keepout_radius_m > 0.0
+        # `_clear_heading` has something to do only nearer the column than this, or (outer) farther than that; the
+        # plan's calls check it first (elsewhere it returns the heading as it is and forgets the slide side)
+        self._clear_below_m = self.safe_radius_m if self._has_column else -math.inf
+        self._clear_above_m = task.workspace_radius_m
         self.visual = DelayLine(pp.visual_delay_s)
         self.haptic = DelayLine(pp.haptic_delay_s)
         self.felt = FeltResistance(RESISTANCE_PRIOR_NS_PER_M)
@@ -205,7 +223,7 @@ class Operator:
             if not dt > 0.0:
                 raise HumanModelError(f"t_s={t_s!r} must increase from step to step (previous {self._t_prev!r})")
         t_rel = t - self._t0  # type: ignore[operator]
-        task, pp, arm = self.task, self.params, self.arm
+        task, pp = self.task, self.params
         if t_rel >= task.time_limit_s:
             return self._let_go(Phase.TIMEOUT)
         if dt > 0.0:
@@ -215,32 +233,53 @@ class Operator:
             ax = ay = az = 0.0
         self._t_prev, self._v_prev = t, (vx, vy, vz)
         stiff = self._stiff
+        k_h, b_h, m_hand, peak_N = self.arm
 
         # 1. perception
         plan = self._plan
-        self.visual.push(t, (px, py, pz, plan[0], plan[1], plan[2]))
-        sx, sy, sz, qx, qy, qz = self.visual.read(t)  # seen handle, own plan then
+        sx, sy, sz, qx, qy, qz = self.visual.push_read(t, (px, py, pz, plan[0], plan[1], plan[2]))  # seen handle, own plan then
         fhx, fhy, fhz, vhx, vhy, vhz, dither_felt, tag_felt, phx, phy = self.haptic.read(t)
         felt_speed = sqrt(vhx * vhx + vhy * vhy + vhz * vhz)
         felt_force = sqrt(fhx * fhx + fhy * fhy + fhz * fhz)
-        # 2. touch
-        felt = self.felt
-        log_r = felt.feel(dt, felt_force, felt_speed)
-        if log_r is not None:
-            self.seeker.update(dt, log_r, dither_felt, self._listening)
+        # 2. touch: FeltResistance.feel, ExtremumSeeker.update (haptics.py) and EffortPace.update (planner.py)
+        # inlined, the same arithmetic in the same order on those objects' state (three calls fewer per period)
+        felt, seeker, pace = self.felt, self.seeker, self.pace
+        if not (felt_speed < MOVING_SPEED_M_PER_S or felt_force < MIN_FELT_FORCE_N):  # moving and pushing: felt
+            log_r = log(felt_force / felt_speed)  # ln R, R = |f|/|v|
+            w = dt / RESISTANCE_FILTER_S  # R̂: smoothed in log
+            felt.log_value += (log_r - felt.log_value) * (1.0 if 1.0 < w else w)
+            # extremum seeking: ln R washed out (τ = 1/f), times the dither the felt force was pushed with
+            # (efference copy), averaged over one dither period: ĝ ≈ d ln R/dθ; unsteady samples only reset the washout
+            if seeker.log_r_slow is None or not self._listening:
+                seeker.log_r_slow = log_r
+            else:
+                high_pass = log_r - seeker.log_r_slow
+                w = dt / seeker.washout_s
+                seeker.log_r_slow += high_pass * (1.0 if 1.0 < w else w)
+                amp = seeker.amp_rad
+                if amp > 0.0:
+                    demod = high_pass * dither_felt * 2.0 / (amp * amp)
+                    w = dt / seeker.average_s
+                    seeker.gradient += (demod - seeker.gradient) * (1.0 if 1.0 < w else w)
             if tag_felt >= 0 and self.sweep is not None:
                 self.sweep.feel(int(tag_felt), log_r)
-        kappa = self.pace.update(dt, felt_force)
+        # the pace: d ln κ/dt = rate·(1 − F/F_pref), F the felt force smoothed over FORCE_FILTER_S, κ ∈ [κ_min, 1]
+        w = dt / FORCE_FILTER_S
+        pace.force_N += (felt_force - pace.force_N) * (1.0 if 1.0 < w else w)
+        log_pace = pace.log_pace + dt * pace.rate_per_s * (1.0 - pace.force_N / pace.preferred_force_N)
+        log_pace = _LOG_PACE_MIN if _LOG_PACE_MIN > log_pace else log_pace
+        pace.log_pace = log_pace = 0.0 if 0.0 < log_pace else log_pace
+        kappa = exp(log_pace)
         r_felt = exp(felt.log_value)  # R̂ [N·s/m]
         # 3. plan; the intent waits for a handle that lags beyond what the arm can pull (peak force / K_h)
         if stiff:
             dither = 0.0
             self._plan_stiff(t_rel)
         else:
-            dither = self.seeker.dither_rad(t_rel)
-            hx, hy = self.h_path[0], self.h_path[1]
-            lag = (qx - sx) * hx + (qy - sy) * hy
-            pull = 1.0 - lag * arm.stiffness_N_per_m / arm.peak_force_N
+            dither = seeker.amp_rad * sin(seeker.omega_rad_s * t_rel + seeker.phase_rad)  # ExtremumSeeker.dither_rad
+            h_path = self.h_path
+            lag = (qx - sx) * h_path[0] + (qy - sy) * h_path[1]
+            pull = 1.0 - lag * k_h / peak_N
             pull = 0.0 if 0.0 > pull else pull
             kappa *= 1.0 if 1.0 < pull else pull
             effort_speed = pp.preferred_force_N / r_felt  # what the preferred force buys: the plan never asks more
@@ -254,7 +293,16 @@ class Operator:
                 plan[0], plan[1] = phx + vhx * tau, phy + vhy * tau
                 dither = self._plan_unknown(dt, t_rel, kappa, dither, effort_speed, sx, sy, felt_speed)
         sigma, (hx, hy, hz) = self.sigma_m_s, self.h
-        self._listening = self.steady.update(dt, sigma)
+        # SteadyPace.update (haptics.py) inlined: the seeker listens once |dσ/dt| < 1.5 σ/s has held 0.5 s
+        steady = self.steady
+        if dt > 0.0:
+            w = dt / SPEED_FILTER_S
+            w = 1.0 if 1.0 < w else w
+            steady.rate_m_s2 += ((sigma - steady.speed_m_s) / dt - steady.rate_m_s2) * w
+            steady.speed_m_s = sigma
+        is_steady = sigma > MOVING_SPEED_M_PER_S and abs(steady.rate_m_s2) < STEADY_RATE_PER_S * sigma
+        steady.steady_for_s = steady.steady_for_s + dt if is_steady else 0.0
+        self._listening = steady.steady_for_s >= STEADY_HOLD_S
         # 4. neural target
         g = pp.visual_gain_per_s
         ex, ey, ez = qx - sx, qy - sy, qz - sz
@@ -279,13 +327,19 @@ class Operator:
             if not task.stiff_arm_visual_correction:
                 g = 0.0
         vdx, vdy, vdz = sigma * hx + g * ex, sigma * hy + g * ey, sigma * hz + g * ez
-        lead = r_hat / arm.stiffness_N_per_m
-        tx, ty, tz = self.tremor.step(dt)
-        xd = (plan[0] + lead * vdx + tx, plan[1] + lead * vdy + ty, plan[2] + lead * vdz + tz)
-        # 5. the arm
-        fx, fy, fz = arm.force(xd, (vdx, vdy, vdz), (px, py, pz), (vx, vy, vz), (ax, ay, az))
-        nx, ny, nz = self.noise.step(dt)
-        fx, fy, fz = fx + nx, fy + ny, fz + nz
+        lead = r_hat / k_h
+        tx, ty, tz, nx, ny, nz = step_both(self.tremor, self.noise, dt)  # tremor (into x_d), force noise
+        xdx, xdy, xdz = plan[0] + lead * vdx + tx, plan[1] + lead * vdy + ty, plan[2] + lead * vdz + tz
+        # 5. the arm (arm.py's ArmImpedance.force inlined): f = sat_peak(K_h(x_d - x) + B_h(v_d - v)) - m_hand a,
+        # plus the force noise
+        fx = k_h * (xdx - px) + b_h * (vdx - vx)
+        fy = k_h * (xdy - py) + b_h * (vdy - vy)
+        fz = k_h * (xdz - pz) + b_h * (vdz - vz)
+        norm = sqrt(fx * fx + fy * fy + fz * fz)
+        if norm > peak_N:  # the muscle force saturates; the hand-mass reaction does not
+            s = peak_N / norm
+            fx, fy, fz = fx * s, fy * s, fz * s
+        fx, fy, fz = fx - m_hand * ax + nx, fy - m_hand * ay + ny, fz - m_hand * az + nz
         self.haptic.push(t, (fx, fy, fz, vx, vy, vz, dither, self._probe_tag, px, py))
         if dt > 0.0:
             plan[0] += sigma * hx * dt
@@ -293,7 +347,7 @@ class Operator:
             plan[2] += sigma * hz * dt
         if (phase is _CORRECT or phase is _STOP) and self._release_due(dt, sx, sy, felt_speed):
             return self._let_go(Phase.RELEASED)
-        diag = OperatorDiagnostics(np.array(xd), sigma, r_hat, np.array(self.h), phase.value)
+        diag = OperatorDiagnostics(np.array((xdx, xdy, xdz)), sigma, r_hat, np.array(self.h), phase.value)
         return OperatorOutput(np.array((fx, fy, fz)), False, diag)
 
     # --- helpers -------------------------------------------------------------------------------
@@ -344,12 +398,21 @@ class Operator:
         dither *= fade
         dx, dy = x - cx, y - cy  # the plan point from the column
         dist = hypot(dx, dy)
+        near = dist < self._clear_below_m  # kept clear of the column (a NaN heading takes that path too, as before)
         turn = pp.haptic_weight * dev * fade  # the route's heading turned by the felt-easier deviation
         c, s = cos(turn), sin(turn)
-        hx, hy = self._clear_heading(dx, dy, dist, c * hx - s * hy, s * hx + c * hy, outer=False)
+        hx, hy = c * hx - s * hy, s * hx + c * hy
+        if near or not (isfinite(hx) and isfinite(hy)):
+            hx, hy = self._clear_heading(dx, dy, dist, hx, hy, outer=False)
+        else:
+            self._slide_side = 0
         self.h_path = (hx, hy, 0.0)
         c, s = cos(dither), sin(dither)  # and the push by the dither
-        hx, hy = self._clear_heading(dx, dy, dist, c * hx - s * hy, s * hx + c * hy, outer=False)
+        hx, hy = c * hx - s * hy, s * hx + c * hy
+        if near or not (isfinite(hx) and isfinite(hy)):
+            hx, hy = self._clear_heading(dx, dy, dist, hx, hy, outer=False)
+        else:
+            self._slide_side = 0
         # cruise: the unloaded bell's peak, slowed by the pace, never above what the preferred force buys
         cruise = kappa * MIN_JERK_PEAK_SPEED * self.length0_m / self.duration_s
         cruise = effort_speed_m_s if effort_speed_m_s < cruise else cruise
@@ -394,14 +457,23 @@ class Operator:
             cx, cy = self.task.keepout_center_xy
             dx, dy = plan[0] - cx, plan[1] - cy  # the plan point from the column
             dist = hypot(dx, dy)
+            near = dist < self._clear_below_m or dist > self._clear_above_m  # the column or the workspace edge
             cos_th, sin_th = cos(th), sin(th)
-            ux, uy = self._clear_heading(dx, dy, dist, cos_th, sin_th, outer=True)
+            if near or cos_th != cos_th or sin_th != sin_th:  # (a NaN heading takes that path too, as before)
+                ux, uy = self._clear_heading(dx, dy, dist, cos_th, sin_th, outer=True)
+            else:
+                ux, uy = cos_th, sin_th
+                self._slide_side = 0
             at_wall = ux != cos_th or uy != sin_th
             if at_wall:  # sliding along the column or the workspace edge: that is the heading now
                 self.heading_rad = atan2(uy, ux)
             self.h_path = (ux, uy, 0.0)
             c, s = cos(dither), sin(dither)  # the push: the path's heading turned by the dither
-            hx, hy = self._clear_heading(dx, dy, dist, c * ux - s * uy, s * ux + c * uy, outer=True)
+            hx, hy = c * ux - s * uy, s * ux + c * uy
+            if near or not (isfinite(hx) and isfinite(hy)):
+                hx, hy = self._clear_heading(dx, dy, dist, hx, hy, outer=True)
+            else:
+                self._slide_side = 0
             self.h = (hx, hy, 0.0)
             cruise = kappa * pp.explore_speed_m_per_s
             cruise = effort_speed_m_s if effort_speed_m_s < cruise else cruise
@@ -462,12 +534,17 @@ class Operator:
         plan, (cx, cy) = self._plan, self.task.keepout_center_xy
         dx, dy = plan[0] - cx, plan[1] - cy  # the plan point from the column
         dist = hypot(dx, dy)
-        ux, uy = self._clear_heading(dx, dy, dist, cos(heading), sin(heading), outer=True)
+        ux, uy = cos(heading), sin(heading)
+        if dist < self._clear_below_m or dist > self._clear_above_m or ux != ux or uy != uy:  # (as in _plan_unknown)
+            ux, uy = self._clear_heading(dx, dy, dist, ux, uy, outer=True)
+        else:
+            self._slide_side = 0
         self.h = self.h_path = (ux, uy, 0.0)
         cruise = kappa * self.params.explore_speed_m_per_s
         cruise = effort_speed_m_s if effort_speed_m_s < cruise else cruise
-        self.sigma_m_s = self._approach_limit(dx, dy, dist, ux, uy, cruise * probe_shape(t_rel - t0))
-        self._probe_tag = index if probe_listening(t_rel - t0) else -1
+        t_in = t_rel - t0  # time into the probe
+        self.sigma_m_s = self._approach_limit(dx, dy, dist, ux, uy, cruise * probe_shape(t_in))
+        self._probe_tag = index if PROBE_RAMP_S <= t_in < _PROBE_LISTEN_END_S else -1  # search.probe_listening(t_in)
 
     def _end_sweep(self, t_rel: float) -> None:
         """The fan is felt: explore the chosen direction, or stop if even the easiest feels heavy (arrived)."""

@@ -103,20 +103,6 @@ class EffortPace:
 # --- route around the keep-out circle -----------------------------------------------------------
 
 
-def _segment_blocked(px: float, py: float, gx: float, gy: float, cx: float, cy: float, r: float) -> bool:
-    """Does the segment P→G pass strictly inside the circle (c, r)?"""
-    dx, dy = gx - px, gy - py
-    l2 = dx * dx + dy * dy
-    if l2 == 0.0:
-        s = 0.0
-    else:
-        s = ((cx - px) * dx + (cy - py) * dy) / l2
-        s = 0.0 if 0.0 > s else s
-        s = 1.0 if 1.0 < s else s
-    ex, ey = px + s * dx - cx, py + s * dy - cy
-    return ex * ex + ey * ey < r * r * (1.0 - 1e-9)
-
-
 def _around(dpx: float, dpy: float, dp: float, dgx: float, dgy: float, dg: float, r: float, side: int
             ) -> tuple[float, float, float, float]:
     """Tangent - arc - tangent from P to G around the circle of radius r, counter-clockwise if side=+1;
@@ -153,8 +139,21 @@ def route_step(px: float, py: float, gx: float, gy: float, cx: float, cy: float,
     if radius_m > 0.0:
         dpx, dpy, dgx, dgy = px - cx, py - cy, gx - cx, gy - cy  # P and G from the column
         dp, dg = math.hypot(dpx, dpy), math.hypot(dgx, dgy)
-        r = _effective_radius(dp, dg, radius_m)
-        blocked = _segment_blocked(px, py, gx, gy, cx, cy, r)
+        # _effective_radius(dp, dg, radius_m), inlined (this runs every period): the radius shrunk just inside P or G
+        rp, rg = (1.0 - 1e-9) * dp, (1.0 - 1e-9) * dg
+        r = rp if rp < radius_m else radius_m
+        r = rg if rg < r else r
+        # does the segment P→G pass strictly inside the circle (c, r)? Its point nearest to c, at share s
+        dx, dy = gx - px, gy - py
+        l2 = dx * dx + dy * dy
+        if l2 == 0.0:
+            s = 0.0
+        else:
+            s = ((cx - px) * dx + (cy - py) * dy) / l2
+            s = 0.0 if 0.0 > s else s
+            s = 1.0 if 1.0 < s else s
+        ex, ey = px + s * dx - cx, py + s * dy - cy
+        blocked = ex * ex + ey * ey < r * r * (1.0 - 1e-9)
     else:
         blocked = False
     if not blocked:

@@ -28,7 +28,6 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from human_model.errors import HumanModelError
-from human_model.planner import min_jerk_position
 
 COARSE_SPACING_RAD = math.pi / 2.0  # the first fan: four directions, a quarter turn apart
 PROBE_RAMP_S = 0.25  # a probe speeds up (and slows down) over this time [s]
@@ -46,7 +45,11 @@ def probe_shape(t_s: float) -> float:
     if t_s <= 0.0 or t_s >= PROBE_DURATION_S:
         return 0.0
     rest_s = PROBE_DURATION_S - t_s
-    return min_jerk_position((rest_s if rest_s < t_s else t_s) / PROBE_RAMP_S)  # min(t_s, rest_s), without the call
+    x = (rest_s if rest_s < t_s else t_s) / PROBE_RAMP_S  # min(t_s, rest_s), without the call
+    # min_jerk_position(x) (planner.py), inlined: every period of a probe
+    x = 0.0 if 0.0 > x else x
+    x = 1.0 if 1.0 < x else x
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
 
 
 def probe_listening(t_s: float) -> bool:

@@ -8,7 +8,8 @@ Force noise: per axis a first-order (Ornstein–Uhlenbeck) process with corner `
 and the volunteer's RMS. The random numbers come in blocks, drawn the same way whatever the inputs,
 so a seed fixes the whole noise trace.
 Both follow the control period dt; a period's float jitter changes dt in its last bits from step to step, so
-the coefficients are kept per dt value instead of being worked out again at each change.
+the coefficients are kept per dt value instead of being worked out again at each change. `step_both` is the
+two processes' steps in one call, for the operator's period.
 """
 
 from __future__ import annotations
@@ -99,19 +100,47 @@ class ForceNoise:
         self._by_dt: dict[float, tuple[float, float]] = {}  # dt -> (alpha, gain)
         self._n: tuple[float, ...] = tuple(rms_N * e for e in normals.take3())  # stationary start
 
+    def _set_period(self, dt_s: float) -> None:
+        coefficients = self._by_dt.get(dt_s)
+        if coefficients is None:
+            alpha = math.exp(-2.0 * math.pi * FORCE_NOISE_CORNER_HZ * dt_s)
+            coefficients = (alpha, self.rms_N * math.sqrt(1.0 - alpha * alpha))
+            if len(self._by_dt) >= _MAX_PERIODS:
+                self._by_dt.clear()
+            self._by_dt[dt_s] = coefficients
+        self._alpha, self._gain = coefficients
+        self._dt_s = dt_s
+
     def step(self, dt_s: float) -> tuple[float, float, float]:
         if dt_s != self._dt_s:
-            coefficients = self._by_dt.get(dt_s)
-            if coefficients is None:
-                alpha = math.exp(-2.0 * math.pi * FORCE_NOISE_CORNER_HZ * dt_s)
-                coefficients = (alpha, self.rms_N * math.sqrt(1.0 - alpha * alpha))
-                if len(self._by_dt) >= _MAX_PERIODS:
-                    self._by_dt.clear()
-                self._by_dt[dt_s] = coefficients
-            self._alpha, self._gain = coefficients
-            self._dt_s = dt_s
+            self._set_period(dt_s)
         e = self._normals.take3()
         a, g, n = self._alpha, self._gain, self._n
         out = (a * n[0] + g * e[0], a * n[1] + g * e[1], a * n[2] + g * e[2])
         self._n = out
         return out
+
+
+def step_both(tremor: Tremor, noise: ForceNoise, dt_s: float) -> tuple[float, float, float, float, float, float]:
+    """`(*tremor.step(dt_s), *noise.step(dt_s))` in one call (the operator's period): the same numbers, drawn in
+    the same order from the stream the two share, with one block check for both draws and no inner calls."""
+    if dt_s != tremor._dt_s:
+        tremor._set_period(dt_s)  # first, as in `Tremor.step`: it may draw the stationary start
+    if dt_s != noise._dt_s:
+        noise._set_period(dt_s)  # draws nothing
+    normals = tremor._normals
+    i = normals._i
+    if i + 6 <= _BLOCK * 3 and noise._normals is normals:  # both draws inside the current block
+        block = normals._block
+        normals._i = i + 6
+        e0, e1, e2, n0, n1, n2 = block[i], block[i + 1], block[i + 2], block[i + 3], block[i + 4], block[i + 5]
+    else:  # a block boundary (or two streams): one take at a time
+        e0, e1, e2 = normals.take3()
+        n0, n1, n2 = noise._normals.take3()
+    a1, a2, b, x1, x2 = tremor._a1, tremor._a2, tremor._b, tremor._x1, tremor._x2
+    x = (a1 * x1[0] + a2 * x2[0] + b * e0, a1 * x1[1] + a2 * x2[1] + b * e1, a1 * x1[2] + a2 * x2[2] + b * e2)
+    tremor._x2, tremor._x1 = x1, x
+    a, g, n = noise._alpha, noise._gain, noise._n
+    out = (a * n[0] + g * n0, a * n[1] + g * n1, a * n[2] + g * n2)
+    noise._n = out
+    return x[0], x[1], x[2], out[0], out[1], out[2]
