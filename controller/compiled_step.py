@@ -21,6 +21,11 @@ fields) are brought up to date from it (`unpack`) only when the reference has to
 set_goal, tare), and the array from them (`pack`) afterwards. A refused period leaves `state` unchanged: the
 kernel writes the next state into a second array, which replaces the first only when the period was handled.
 
+Compilation. `period` and the kernels it calls (fk_kernel.py, axis_qp_kernel.py, joint_refs._kernel, box_qp.py)
+are compiled on first use and kept in numba's on-disk cache (`cache=True`); the first call happens when a
+controller is built, never in a control period. numba checks only the calling file for changes: after editing
+one of those kernels, delete the cache (`controller/__pycache__/*.nbi`, `*.nbc`) or `period` keeps the old code.
+
 Agreement. The arithmetic is the reference's, in the same order; it differs only where Python computes a
 norm with `math.hypot` / `math.dist` of three values (correctly rounded, an extended-precision algorithm) and this
 module with sqrt(x² + y² + z²): ~1 ulp. tests/test_compiled_step.py replays random measurement sequences
@@ -688,8 +693,8 @@ class CompiledPeriod:
                                if flag > 0.5)
             o = O[O_M:O_CAPPED].tolist()
             law = LawOutput(o[0], o[1], o[2], o[3], (o[4], o[5], o[6]), o[7], o[8], status,
-                            math.nan if status in _TIMED else 0.0, active, (o[10], o[11], o[12]))
-            ctrl._law._last = law
+                            0.0 if o[9] < 2.0 else math.nan, active, (o[10], o[11], o[12]))  # QP called: not timed
+            ctrl._law._last, ctrl._law._v1 = law, law.v1  # what the law's public `last` and `axes` read
         ctrl._law_out = law
         ctrl._q_ref, ctrl._p_e, ctrl._f, ctrl._t_last_step_s = q_next, p_e, f, t
         capped, clipped, limited, jr_status, guarded = O[O_CAPPED:O_N_FLAGS].tolist()
@@ -746,9 +751,6 @@ class CompiledPeriod:
         jr._q_last = self._S[S_Q_LAST:S_Q_LAST + 6].copy() if s[S_HAS_Q_LAST] != 0.0 else None
         jr._status_last = JR_STATUSES[int(s[S_JR_STATUS])]
         self.stale = False
-
-
-_TIMED = ("optimal", "fallback_zero_step")  # statuses the reference reports a QP solve time with (nan here)
 
 
 def _chain(mjcf_path: Path) -> np.ndarray:

@@ -41,6 +41,10 @@ not when it appears; while the operator holds the handle it acts as a push the o
 counters), within every limit of this controller.
 
 `step` never raises for a bad measurement: whatever is wrong with it is a fault flag and a hold.
+
+Engines (`ControllerConfig.engine`): this module is the reference. With "compiled" (the default), a period of a
+configuration that compiled_step.py supports (the IAF and VAF laws, the compiled QP solvers, no stability stages)
+runs as one compiled call with the same arithmetic; every hold, and every period it cannot certify, runs here.
 """
 
 from __future__ import annotations

@@ -17,15 +17,25 @@ from sim.ft_sensor import FtSensor
 from sim.plant import Plant
 
 
-def _spec(technique: str, time_limit_s: float = 2.0):
+def _spec(technique: str, time_limit_s: float = 2.0, engine: str = "reference"):
+    """The trial's spec on the controller `engine` (the reference code: every stage is a call of its own)."""
     cfg = CampaignConfig().with_experiment(time_limit_s=time_limit_s)
     trial = next(t for t in trial_list(cfg.experiment) if t.technique == technique and t.rep == 0)
-    return trial_spec(TrialJob(trial, cfg))
+    spec = trial_spec(TrialJob(trial, cfg))
+    return dataclasses.replace(spec, controller=dataclasses.replace(spec.controller, engine=engine))
 
 
 @pytest.fixture(scope="module")
 def vaf_table():
     return stages.measure_stages(_spec("VAF"))
+
+
+def test_the_compiled_engine_runs_the_stages_in_one_call():
+    rows = {s.stage: s for s in stages.measure_stages(_spec("VAF", engine="compiled")).stages}
+    assert rows["compiled period"].calls_per_period == 1.0  # it is tried every period
+    assert rows["compiled period"].us_per_period > 0.0
+    # the reference's stages run only in the periods it refuses (the holds around the trial)
+    assert rows["axis QP"].calls_per_period < 0.1 and rows["joint references (QP)"].calls_per_period < 0.1
 
 
 def test_each_parent_is_its_children_plus_other_and_every_row_is_timed(vaf_table):
@@ -39,6 +49,7 @@ def test_each_parent_is_its_children_plus_other_and_every_row_is_timed(vaf_table
             if stage != stages.ALL:
                 assert rows[f"{stage}: other"].us_per_period >= -1.0  # a parent holds its children (jitter aside)
     assert stages.ALL + ": other" not in rows  # the whole is the sum of its parts
+    assert rows["compiled period"].us_per_period == 0.0  # the reference engine
     for stage in ("operator", "controller", "axis QP", "joint references (QP)", "MuJoCo mj_step",
                   "loop checks (faults, end)", "hooks (log, fault tally)"):
         assert rows[stage].us_per_period > 0.0

@@ -23,6 +23,7 @@ every measurement (each repetition, median, min, max) and the targets (met or no
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import statistics
@@ -33,7 +34,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -53,7 +54,9 @@ TARGET_OPERATOR_US = 5.0  # per period
 TARGET_CONTROLLER_US = 20.0  # per period
 TARGET_ENV_STEPS_PER_S = 3000.0  # Gymnasium env, action_every=5, one core
 ENV_STEPS = 2000  # timed env steps (episodes restart as they end)
-STAGE_TECHNIQUES = ("VAF", "IAF-L")
+STAGE_TECHNIQUES = ("VAF", "IAF-L")  # the stage table's techniques, on the default engine (compiled), with targets
+# the stage table's columns: (label, technique, ControllerConfig.engine); the reference code shows its stages
+STAGE_COLUMNS = (("VAF", "VAF", "compiled"), ("IAF-L", "IAF-L", "compiled"), ("VAF ref.", "VAF", "reference"))
 MUJOCO_SIM_S = 10.0  # simulated time per MuJoCo-only repetition
 # What a campaign worker imports before its first trial, then the first call of the compiled kernels (timed in a
 # fresh interpreter; it prints both times).
@@ -61,14 +64,13 @@ _WARM_UP_CODE = """import time
 t0 = time.perf_counter()
 import sim.trial, controller.controller, human_model.operator, experiments.known_goal.campaign
 t1 = time.perf_counter()
-from controller.axis_qp import AxisQp, AxisQpConfig
-from controller.joint_refs import JointReferenceGenerator, JointRefConfig
+from controller.config import ControllerConfig
+from controller.controller import AdmittanceController
 from controller.kinematics import Kinematics
 kin = Kinematics()
 t2 = time.perf_counter()
-# both compiled QPs; their first calls happen in the constructors
-gen = JointReferenceGenerator(JointRefConfig(solver="box"), *kin.limits, 0.004)
-axis = AxisQp(AxisQpConfig(solver="active_set"), *kin.limits, 0.004)
+# the VAF's controller: the first calls of its compiled QPs and of its compiled period happen in the constructors
+ctl = AdmittanceController(ControllerConfig(), kin)
 print(t1 - t0, time.perf_counter() - t2)
 """
 
@@ -115,7 +117,7 @@ class SimBench:
     campaign_trials: int
     campaign_trials_per_s: float
     full_campaign_trials: int  # trials of the default (thesis) campaign
-    stages: tuple[StageTable, ...] = ()  # one per STAGE_TECHNIQUES
+    stages: tuple[StageTable, ...] = ()  # one per STAGE_COLUMNS
     env_steps_per_s: float = float("nan")  # vaf/ManualGuidance-v0, action_every=5, a constant IAF-L action
     warm_up: WarmUp | None = None
 
@@ -140,7 +142,9 @@ class SimBench:
             "full_campaign_s_estimated": Target(self.full_campaign_s_estimated, "<=", TARGET_FULL_CAMPAIGN_S),
             "gym_env_steps_per_s": Target(self.env_steps_per_s, ">=", TARGET_ENV_STEPS_PER_S),
         }
-        for table, technique in zip(self.stages, STAGE_TECHNIQUES):
+        for table, (_, technique, engine) in zip(self.stages, STAGE_COLUMNS):
+            if engine != "compiled":
+                continue
             key = technique.lower().replace("-", "_")
             out[f"{key}_period_us"] = Target(table.cost(ALL), "<=", 4000.0 / TARGET_CLOSED_LOOP_RTF)
             out[f"{key}_operator_us"] = Target(table.cost("operator"), "<=", TARGET_OPERATOR_US)
@@ -151,14 +155,14 @@ class SimBench:
         """The per-stage table: µs per period for each technique, the share of the period, then the targets."""
         if not self.stages:
             return []
-        head = f"{'stage [µs per 4 ms period]':<40}" + "".join(f"{t:>10}{'share':>8}" for t in STAGE_TECHNIQUES)
+        head = f"{'stage [µs per 4 ms period]':<40}" + "".join(f"{t:>10}{'share':>8}" for t, _, _ in STAGE_COLUMNS)
         lines = [head, "-" * len(head)]
         for i, row in enumerate(self.stages[0].stages):
             name = "  " * depth(self.stages[0], row.stage) + row.stage
             cells = "".join(f"{t.stages[i].us_per_period:10.1f}{t.stages[i].us_per_period / t.cost(ALL):8.0%}"
                             for t in self.stages)
             lines.append(f"{name:<40}{cells}")
-        over = ", ".join(f"{t:s} {s.timer_overhead_us_per_period:.1f} µs" for t, s in zip(STAGE_TECHNIQUES, self.stages))
+        over = ", ".join(f"{t:s} {s.timer_overhead_us_per_period:.1f} µs" for (t, _, _), s in zip(STAGE_COLUMNS, self.stages))
         lines.append(f"(the timers themselves add {self.stages[0].timer_overhead_us_per_call:.2f} µs per timed call: "
                      f"{over} per period, included above)")
         return lines
@@ -217,7 +221,7 @@ class SimBench:
             "full_campaign": {"trials": self.full_campaign_trials, "s_estimated": self.full_campaign_s_estimated},
             "mujoco_only_over_closed_loop": self.mujoco_ratio,
             "stages_us_per_period": {t: {s.stage: s.us_per_period for s in table.stages}
-                                     for t, table in zip(STAGE_TECHNIQUES, self.stages)},
+                                     for (t, _, _), table in zip(STAGE_COLUMNS, self.stages)},
             "stage_timer_overhead_us_per_call": self.stages[0].timer_overhead_us_per_call if self.stages else None,
             "gym_env": {"action_every": 5, "steps": ENV_STEPS, "steps_per_s": self.env_steps_per_s},
             "warm_up": None if self.warm_up is None else self.warm_up._asdict(),
@@ -336,14 +340,18 @@ def env_steps_per_s(steps: int = ENV_STEPS) -> float:
 
 
 def stage_tables(cfg: CampaignConfig) -> tuple[StageTable, ...]:
-    """Volunteer 0's first trial of each STAGE_TECHNIQUES technique, every stage timed (after a warm-up run)."""
+    """Volunteer 0's first trial of each STAGE_COLUMNS technique on its engine, every stage timed (after a warm-up
+    run)."""
     from sim.trial import run_trial
 
     first = {t.technique: t for t in trial_list(cfg.experiment) if t.rep == 0 and t.volunteer == 0}
     out = []
-    for technique in STAGE_TECHNIQUES:
-        spec = trial_spec(TrialJob(first[technique], cfg))
-        run_trial(trial_spec(TrialJob(first[technique], cfg.with_experiment(time_limit_s=0.5))))  # warm caches
+    for _, technique, engine in STAGE_COLUMNS:
+        def on_engine(spec: Any) -> Any:
+            return dataclasses.replace(spec, controller=dataclasses.replace(spec.controller, engine=engine))
+
+        spec = on_engine(trial_spec(TrialJob(first[technique], cfg)))
+        run_trial(on_engine(trial_spec(TrialJob(first[technique], cfg.with_experiment(time_limit_s=0.5)))))  # warm up
         out.append(measure_stages(spec))
     return tuple(out)
 

@@ -3,7 +3,8 @@
 The trial runs as `sim.trial.run_trial` runs it (its hooks: the trajectory log and the fault tally), with each
 stage's entry point wrapped in a timer on this run's objects only (restored after): the loop's period, its
 checks after the period (faults, end of trial) and the hooks; inside the period the operator's step, the FT
-sensor's read, the controller's step and, inside it,
+sensor's read, the controller's step and, inside it, the compiled period (controller/compiled_step.py, the
+default engine: one call for every stage that follows, which then run only in the periods it refuses, the holds),
 force preprocessing, kinematics, the parameter law (and its axis QP), the admittance filter, the safety layer, the
 joint references (their QP) and the speed guard; the plant's advance and, inside it, MuJoCo's mj_step. Times are
 inclusive (a stage contains the ones listed under it); "other" rows are the parent's time outside its children.
@@ -28,6 +29,7 @@ STAGES: tuple[tuple[str, str], ...] = (
     ("operator", "period"),
     ("FT sensor", "period"),
     ("controller", "period"),
+    ("compiled period", "controller"),  # ControllerConfig.engine = "compiled": every stage below in one call
     ("force preprocessing", "controller"),
     ("kinematics", "controller"),
     ("parameter law", "controller"),
@@ -147,6 +149,8 @@ def measure_stages(spec: Any) -> StageTable:
         targets.append((loop.operator, "step", "operator"))
     if c._axis_qp is not None:
         targets.append((c._axis_qp, "solve", "axis QP"))
+    if c._compiled is not None:  # the stages below it then run only in the periods it refuses (holds)
+        targets.append((c._compiled, "step", "compiled period"))
     timer = _Timer()
     with _patched(targets, timer):
         run(loop, hooks)
