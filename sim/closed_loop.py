@@ -122,6 +122,12 @@ class Injector(Protocol):
         ...
 
 
+# `status`'s answers for the periods that go on, built once (it runs every period)
+_GOES_ON = (End.RUNNING, LoopFault.NONE)
+_TIMED_OUT = (End.TIMEOUT, LoopFault.NONE)
+_RELEASED = (End.RELEASED, LoopFault.NONE)
+
+
 def plant_fault(plant: Plant, w_sensor: np.ndarray, limits: LoopLimits) -> LoopFault:
     """The fault after a period, or NONE: diverged physics, a joint at its stop, a sensor force beyond the
     sensor's range or not finite (`not <=` is true for NaN as for inf)."""
@@ -247,13 +253,14 @@ class ClosedLoop:
             fault = LoopFault.FORCE_LIMIT
         if fault:
             return End.FAULT, fault
-        if rec.operator is not None and rec.operator.released:
+        out = rec.operator
+        if out is not None and out.released:
             # letting go at the task's time limit is giving up, not finishing
             gave_up = rec.t_s - self.t0_s >= self.time_limit_s - 1e-9
-            return (End.TIMEOUT if gave_up else End.RELEASED), LoopFault.NONE
+            return _TIMED_OUT if gave_up else _RELEASED
         if self.k == self._n_max:
-            return End.TIMEOUT, LoopFault.NONE
-        return End.RUNNING, LoopFault.NONE
+            return _TIMED_OUT
+        return _GOES_ON
 
     def hands_off_check(self, duration_s: float, watch: Sequence[Callable[[PeriodRecord], None]] = ()) -> str:
         """`duration_s` more periods with no hand on the handle and the enabling switch released; each record

@@ -18,6 +18,7 @@ from sim.loop import PeriodRecord
 AXIS_QP_FAILED = "fallback_solver_failed"  # controller.axis_qp's status of a failed solve
 AXIS_NLP_FAILED = "fallback_qp"  # controller.axis_nlp's: the NLP failed and the linearised QP stood in
 JOINT_QP_FAILED = "failed"  # controller Diagnostics.joint_refs_status of a failed solve
+_AXIS_FAILED = (AXIS_QP_FAILED, AXIS_NLP_FAILED)  # either axis status is a failed axis solve (built once)
 
 
 class FaultSummary(NamedTuple):
@@ -60,11 +61,12 @@ class FaultTally:
             if not self._first:
                 self._first = fault_names(d.faults)
                 self._first_t_s = rec.t_s - (self._t0_s if self._t0_s is not None else rec.t_s)
-        if d.law.qp_status in (AXIS_QP_FAILED, AXIS_NLP_FAILED):
+        if d.law.qp_status in _AXIS_FAILED:
             self._axis_failures += 1
-        if d.limits.joint_refs_status == JOINT_QP_FAILED:
+        limits = d.limits
+        if limits.joint_refs_status == JOINT_QP_FAILED:
             self._joint_failures += 1
-        if d.limits.speed_guarded:
+        if limits.speed_guarded:
             self._guarded += 1
 
     def after_hands_off(self, rec: PeriodRecord) -> None:

@@ -42,14 +42,16 @@ class FtSensor:
     def __init__(self, model: mujoco.MjModel, cfg: FtSensorConfig, rng: np.random.Generator) -> None:
         self._cfg = cfg
         self._rng = rng
-        adr_f, adr_t = model.sensor("ft_force").adr[0], model.sensor("ft_torque").adr[0]
-        self._channels = np.r_[adr_f : adr_f + 3, adr_t : adr_t + 3]  # [F; T] in sensordata
+        adr_f, adr_t = int(model.sensor("ft_force").adr[0]), int(model.sensor("ft_torque").adr[0])
+        # [F; T] in sensordata: a slice when the torque follows the force (as in scene.xml; indexing then reads a
+        # view, no gather), else the six indices
+        self._channels = slice(adr_f, adr_f + 6) if adr_t == adr_f + 3 else np.r_[adr_f : adr_f + 3, adr_t : adr_t + 3]
         self._period_s = 1.0 / cfg.rate_Hz
         self._bias = np.concatenate([rng.normal(0, cfg.bias_force_N, 3), rng.normal(0, cfg.bias_torque_Nm, 3)])
         self._noise_std = np.array([cfg.force_noise_N] * 3 + [cfg.torque_noise_Nm] * 3)
         self._resolution = np.array([cfg.force_resolution_N] * 3 + [cfg.torque_resolution_Nm] * 3)
-        self._held = np.zeros(6)
-        self._t_sample_s = -np.inf
+        # (held sample, its time stamp): what `read` returns until the next sample, built once per sample
+        self._reading: tuple[np.ndarray, float] = (np.zeros(6), -np.inf)
         self._n_last = -1  # index of the last sample on the sensor's own clock (k / rate_Hz)
 
     def read(self, data: mujoco.MjData, t_s: float) -> tuple[np.ndarray, float]:
@@ -61,11 +63,16 @@ class FtSensor:
         n = math.floor(t_s / self._period_s + 1e-6)
         if n > self._n_last:
             self._n_last = n
-            # The same operations as -[F; T] + bias + noise, rounded to the resolution (np.rint is what
-            # np.round does at 0 decimals), without the concatenation and np.round's Python wrapper: ~2 µs less
-            # per sample.
-            ideal = -data.sensordata[self._channels]
-            noisy = ideal + self._bias + self._rng.normal(0.0, 1.0, 6) * self._noise_std
-            self._held = np.rint(noisy / self._resolution) * self._resolution
-            self._t_sample_s = t_s
-        return self._held, self._t_sample_s
+            # The same operations, in the same order, as round((-[F; T] + bias) + noise * std, resolution): np.rint
+            # is what np.round does at 0 decimals, and the in-place operators give the same bits as the binary ones
+            # without a temporary array each. `w` itself is new every sample: the controller and the logs keep it.
+            w = -data.sensordata[self._channels]
+            w += self._bias
+            noise = self._rng.normal(0.0, 1.0, 6)
+            noise *= self._noise_std
+            w += noise
+            w /= self._resolution
+            np.rint(w, out=w)
+            w *= self._resolution
+            self._reading = (w, t_s)
+        return self._reading

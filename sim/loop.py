@@ -53,14 +53,18 @@ def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = (), stop: Callable[[], str] 
     every period, may end the trial as a fault by returning its reason (e.g. the virtual IRC5's "no_reference":
     the controller on the far side of the link stopped answering); "" goes on."""
     T = loop.plant.cfg.period_s
+    # The bound methods, looked up once for the whole trial rather than on every period
+    period, status = loop.period, loop.status
+    before = tuple(h.before_period for h in hooks)
+    after = tuple(h.after_period for h in hooks)
     while True:
         k, t_s = loop.k, loop.t_next_s
-        for h in hooks:
-            h.before_period(k, t_s)
-        rec = loop.period()
-        for h in hooks:
-            h.after_period(rec)
-        end, fault = loop.status(rec)
+        for f in before:
+            f(k, t_s)
+        rec = period()
+        for f in after:
+            f(rec)
+        end, fault = status(rec)
         if not end and stop is not None:
             reason = stop()
             if reason:

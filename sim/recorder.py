@@ -182,7 +182,7 @@ LAW_SERIES = (
     ("law/c", "c = cos(f, v1)", (255, 127, 14)),
     ("law/s_bar", "s̄ (look-ahead)", (148, 103, 189)),
     *_xyz("law/v1", "v1_{a}"),
-    ("law/qp_solve_us", "QP solve time [µs]", _GREY),
+    ("law/qp_solve_us", "QP solve time [µs] (not timed inside the compiled period)", _GREY),
     ("law/qp_active_count", "active QP constraints", (140, 86, 75)),
 )
 FILTER_SERIES = (

@@ -84,23 +84,25 @@ class TrajectoryLog:
 
     def __init__(self) -> None:
         self._rows: list[tuple] = []
+        self._append = self._rows.append  # bound once: after_period runs every period
 
     def before_period(self, k: int, t_s: float) -> None:
         pass
 
     def after_period(self, rec: PeriodRecord) -> None:
-        d = rec.step.diag
-        self._rows.append(
+        d, plant, out = rec.step.diag, rec.plant, rec.operator
+        law = d.law
+        self._append(
             (
                 rec.t_s,
-                rec.plant.p_world_grip,
-                rec.plant.v_world_grip,
-                rec.operator.force_world_N,
+                plant.p_world_grip,
+                plant.v_world_grip,
+                out.force_world_N,
                 d.f_world_N,
-                d.law.m_xy_kg,
-                d.law.d_xy_Ns_per_m,
-                d.law.v1,
-                getattr(getattr(rec.operator, "diag", None), "p_world_intended", _NO_POINT),  # a plug-in may not say
+                law.m_xy_kg,
+                law.d_xy_Ns_per_m,
+                law.v1,
+                getattr(getattr(out, "diag", None), "p_world_intended", _NO_POINT),  # a plug-in may not say
                 d.holding,
             )
         )
