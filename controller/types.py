@@ -65,7 +65,7 @@ class LawOutput(NamedTuple):
     s_bar: float = 0.0  # eq. 3.31 look-ahead (1.0 for the goal axis)
     c: float = 0.0  # cosine between force and v1
     qp_status: str = "off"  # the QP's status, or "off" / "at_goal"
-    qp_solve_us: float = 0.0
+    qp_solve_us: float = 0.0  # the QP call's wall time; nan where the compiled period ran it (not timed there)
     qp_active: tuple[str, ...] = ()
     # the ellipsoid's damping semi-axes along v1, v2, v3 this period (eq. 3.6; d_back along v1 behind the goal
     # half-space) [N·s/m]; zeros for a law without an ellipsoid

@@ -80,7 +80,7 @@ SCHEMA: tuple[tuple[str, str, str], ...] = (
     ("c", "-", "cosine between the force and v1"),
     ("qp_status", "-", "the axis QP's status ('off' without one)"),
     ("qp_active", "-", "the axis QP's active constraints, comma-separated"),
-    ("qp_solve_us", "µs", "the axis QP's solve time"),
+    ("qp_solve_us", "µs", "the axis QP's solve time (nan where the compiled period solved it: not timed there)"),
     ("faults", "-", "the controller's fault flags this period, names joined by '|' ('' for none)"),
     ("faults_bits", "-", "the same as an integer (controller.types.Fault)"),
     ("holding", "-", "the controller held (zero velocity at the current reference)"),

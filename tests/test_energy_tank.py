@@ -453,8 +453,9 @@ def test_with_both_stages_off_diagnostics_have_no_stages_and_the_commands_are_un
 
 
 def test_a_tank_under_a_constant_law_changes_no_command(kin):
-    # IAF-L never changes its mass: the tank never refuses, so the robot moves exactly as without it
-    base = ControllerConfig.preset("IAF-L")
+    # IAF-L never changes its mass: the tank never refuses, so the robot moves exactly as without it (both on the
+    # reference code: the compiled period, which runs the tank-less one by default, rounds norms differently)
+    base = dataclasses.replace(ControllerConfig.preset("IAF-L"), engine="reference")
     a, b = Rig(kin, base), Rig(kin, dataclasses.replace(base, tank=EnergyTankConfig(enabled=True)))
     for k in range(1, 501):
         ra, rb = a.step(voluntary(k)), b.step(voluntary(k))

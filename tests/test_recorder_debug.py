@@ -211,12 +211,18 @@ def faulty(volunteer, tmp_path_factory):
 # --- 1. every quantity, every period, equal to the loop's -------------------------------------------------
 
 
+# the axis QP's solve time is nan (not logged) where the compiled period solved it: it does not time the QP inside
+QP_TIME = "law/qp_solve_us"
+
+
 def test_every_series_has_one_sample_per_period_on_the_loops_clock(vaf):
     result, recs, rec = vaf
     assert result.outcome.end == "released" and len(recs) == result.outcome.periods
+    timed = np.array([math.isfinite(r.step.diag.law.qp_solve_us) for r in recs])
     for entity, _, _ in SCALAR_SERIES:
-        assert len(rec.scalar(entity)) == len(recs), entity
-        np.testing.assert_allclose(rec.times_s(entity), result.log.t_s, atol=1e-9, err_msg=entity)
+        where = timed if entity == QP_TIME else np.ones(len(recs), bool)
+        assert len(rec.scalar(entity)) == where.sum(), entity
+        np.testing.assert_allclose(rec.times_s(entity), result.log.t_s[where], atol=1e-9, err_msg=entity)
         style = rec.static[(entity, "SeriesLines:names")]
         assert style and style[0], entity  # named in the legend
 
@@ -255,11 +261,11 @@ def test_law_series_are_the_laws_report(vaf):
     np.testing.assert_array_equal(v1, [law.v1 for law in laws])
     np.testing.assert_allclose(np.linalg.norm(v1, axis=1), 1.0, atol=1e-9)  # a unit axis
     np.testing.assert_array_equal(rec.scalar("plots/qp_status"), [QP_STATUS_CODES[law.qp_status] for law in laws])
-    np.testing.assert_array_equal(rec.scalar("law/qp_solve_us"), [law.qp_solve_us for law in laws])
+    np.testing.assert_array_equal(rec.scalar(QP_TIME), [law.qp_solve_us for law in laws if math.isfinite(law.qp_solve_us)])
     np.testing.assert_array_equal(rec.scalar("law/qp_active_count"), [len(law.qp_active) for law in laws])
     assert np.all(rec.scalar("law/c") <= 1.0 + 1e-12) and np.all(rec.scalar("law/c") >= -1.0 - 1e-12)
-    solve = rec.scalar("law/qp_solve_us")
-    assert np.median(solve[solve > 0]) < 5000.0  # microseconds, not seconds
+    solve = rec.scalar(QP_TIME)
+    assert not (solve > 0).any() or np.median(solve[solve > 0]) < 5000.0  # microseconds, not seconds
 
 
 def test_filter_and_operator_series(vaf):
@@ -433,7 +439,7 @@ def test_record_trial_streams_to_a_server_with_the_same_data_as_the_file(grpc_se
     got, ref = Recording(saved), Recording(path)
     n = math.ceil(result.outcome.periods / 2)
     for entity, _, _ in SCALAR_SERIES:
-        assert len(got.scalar(entity)) == n, entity
+        assert len(got.scalar(entity)) == (n if entity != QP_TIME else len(ref.scalar(entity))), entity
         np.testing.assert_array_equal(got.scalar(entity), ref.scalar(entity), err_msg=entity)
     assert len(got.rows[("world/hand/path", "LineStrips3D:strips")]) == n - 1  # one path across the batches
     assert got.texts("log/outcome")[0][1].startswith("trial ended (released)")

@@ -57,7 +57,12 @@ def test_the_tank_changes_nothing_for_a_constant_admittance():
     cfg = dataclasses.replace(SMALL, duration_s=8.0, settle_s=2.0)
     none = simulate_point(StabilityJob(6, 2.0, 20.0, 4000.0, cfg))
     tank = simulate_point(StabilityJob(6, 2.0, 20.0, 4000.0, dataclasses.replace(cfg, stages="tank")))
-    assert tank == none
+    # the tank runs on the reference code, the row without it on the compiled period: equal but for rounding
+    for field, a, b in zip(none._fields, none, tank):
+        if isinstance(a, float):
+            assert math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(a) and math.isnan(b)), field
+        else:
+            assert a == b, field
 
 
 def test_the_adaptation_damps_an_oscillating_point():
