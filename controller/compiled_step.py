@@ -606,8 +606,8 @@ def supports(ctrl: AdmittanceController) -> bool:
     """Whether the compiled period runs `ctrl`'s configuration (module docstring)."""
     cfg = ctrl.config
     law = ctrl.law
-    if type(law) is ConstantLaw:
-        law_ok = cfg.admittance.law == "constant"
+    if type(law) is ConstantLaw:  # configured, or given (e.g. the Gymnasium env's, whose agent sets m and d)
+        law_ok = True
     elif type(law) is VariableAdmittanceLaw:
         law_ok = (cfg.admittance.law == "vaf" and not law.tensor and law._intent is None
                   and (ctrl._axis_qp is None or (type(ctrl._axis_qp) is AxisQp and ctrl._axis_qp.kernel is not None)))

@@ -233,6 +233,8 @@ def test_supported_configurations() -> None:
     ok = [ControllerConfig.preset(p) for p in ("VAF", "IAF-L", "IAF-M", "IAF-H")] + list(CONFIGS.values())
     for cfg in ok:
         assert AdmittanceController(cfg, KIN).compiled
+    # a given constant law, whatever the configured one (the Gymnasium env's agent sets its m and d)
+    assert AdmittanceController(ControllerConfig(), KIN, law=ConstantLaw(10.0, 100.0, 25.0, 250.0)).compiled
     not_ok = [ControllerConfig.preset(p) for p in ("VAF-tensor", "VAF-intent", "VA-accel", "VA-dforce")]
     base = ControllerConfig()
     not_ok += [
