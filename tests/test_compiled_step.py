@@ -26,7 +26,7 @@ from controller.config import AdmittanceConfig, ControllerConfig, VafConfig
 from controller.controller import AdmittanceController
 from controller.force import G_WORLD_M_S2
 from controller.kinematics import Kinematics
-from controller.types import Fault, Measurement, StepResult
+from controller.types import Measurement, StepResult
 from controller.vaf import ConstantLaw
 
 T = 0.004
