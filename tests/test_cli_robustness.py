@@ -379,7 +379,8 @@ def test_a_second_ctrl_c_stops_a_campaign_at_once_and_it_resumes(tmp_path):
     import time
 
     out = tmp_path / "c"
-    cmd = [str(Path(sys.executable).parent / "vaf"), "campaign", "--volunteers", "2", "--reps", "2", "--workers", "2",
+    # 48 trials: the campaign must still be running when the signals come (16 took ~2 s, over before the first one)
+    cmd = [str(Path(sys.executable).parent / "vaf"), "campaign", "--volunteers", "4", "--reps", "3", "--workers", "2",
            "--out", str(out), "--quiet"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
@@ -400,7 +401,7 @@ def test_a_second_ctrl_c_stops_a_campaign_at_once_and_it_resumes(tmp_path):
     assert "finished trials are saved" in err
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert len((out / TRIALS_FILE).read_text().splitlines()) == 1 + 2 * 4 * 2
+    assert len((out / TRIALS_FILE).read_text().splitlines()) == 1 + 4 * 4 * 3
 
 
 def test_an_interrupted_command_says_resume_only_where_finished_trials_are_kept(monkeypatch, capsys):
