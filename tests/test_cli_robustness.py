@@ -379,15 +379,22 @@ def test_a_second_ctrl_c_stops_a_campaign_at_once_and_it_resumes(tmp_path):
     import time
 
     out = tmp_path / "c"
-    # 48 trials: the campaign must still be running when the signals come (16 took ~2 s, over before the first one)
-    cmd = [str(Path(sys.executable).parent / "vaf"), "campaign", "--volunteers", "4", "--reps", "3", "--workers", "2",
+    # 96 trials (~10 s): the campaign must still be running when the signals come (16 took ~2 s)
+    n_trials = 6 * 4 * 4
+    cmd = [str(Path(sys.executable).parent / "vaf"), "campaign", "--volunteers", "6", "--reps", "4", "--workers", "2",
            "--out", str(out), "--quiet"]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def like_a_terminal() -> None:  # Ctrl-C's default handling, whatever this test process inherited or changed
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=like_a_terminal)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (
-        (out / TRIALS_FILE).exists() and len((out / TRIALS_FILE).read_text().splitlines()) >= 2
-    ):
-        time.sleep(0.2)  # until a trial is saved: the pool is running
+    saved = 0
+    while time.monotonic() < deadline and saved < 1 and proc.poll() is None:
+        time.sleep(0.1)  # until a trial is saved: the pool is running
+        saved = len((out / TRIALS_FILE).read_text().splitlines()) - 1 if (out / TRIALS_FILE).exists() else 0
+    assert proc.poll() is None, f"the campaign ended (code {proc.returncode}) before the signal, {saved} trials saved"
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
@@ -401,7 +408,7 @@ def test_a_second_ctrl_c_stops_a_campaign_at_once_and_it_resumes(tmp_path):
     assert "finished trials are saved" in err
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert len((out / TRIALS_FILE).read_text().splitlines()) == 1 + 4 * 4 * 3
+    assert len((out / TRIALS_FILE).read_text().splitlines()) == 1 + n_trials
 
 
 def test_an_interrupted_command_says_resume_only_where_finished_trials_are_kept(monkeypatch, capsys):
