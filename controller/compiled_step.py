@@ -123,7 +123,9 @@ N_W = W_Q_TRY + 6
 
 # fk_kernel layout: p_grip (3), R_grip (9), J_grip (36), p_sensor (3), R_sensor (9), p_shoulder (3), p_wrist (3)
 _KIN_P, _KIN_J, _KIN_R_SENSOR, _KIN_SHOULDER, _KIN_WRIST = 0, 12, 51, 60, 63
-GUARD_ITERATIONS, GUARD_SHRINK = 8, 1e-6  # the speed guard's (controller.py uses these)
+# the speed guard's (both engines'): rescaling attempts before it gives up and stands still, and the fraction below
+# the cap it aims at
+GUARD_ITERATIONS, GUARD_SHRINK = 8, 1e-6
 
 
 @njit(cache=True)

@@ -75,8 +75,6 @@ _SENSOR_FAULTS = int(Fault.SENSOR_NONFINITE | Fault.SENSOR_RANGE | Fault.SENSOR_
 _STATE_NONFINITE, _STATE_RANGE, _TRACKING = int(Fault.STATE_NONFINITE), int(Fault.STATE_RANGE), int(Fault.TRACKING)
 _STATE_UNUSABLE = _STATE_NONFINITE | _STATE_RANGE  # no kinematics at such a q
 _CLOCK, _FORCE_LIMIT, _SENSOR_BIAS = int(Fault.CLOCK), int(Fault.FORCE_LIMIT), int(Fault.SENSOR_BIAS)
-# the speed guard's rescaling attempts before it gives up and stands still, and the fraction below the cap it aims
-_GUARD_ITERATIONS, _GUARD_SHRINK = GUARD_ITERATIONS, GUARD_SHRINK
 _F64 = np.dtype(np.float64)
 _REAL_KINDS = "iuf"  # numpy dtype kinds a measurement array may have (not bool, complex, object, str)
 
@@ -399,8 +397,8 @@ class AdmittanceController:
             return out, False
         tangent_unit_m = tangent_m  # the tangent step at alpha = 1 (it is linear in alpha)
         alpha, step_m = 1.0, max(tangent_m, chord_m)
-        for _ in range(_GUARD_ITERATIONS):
-            alpha *= step_max_m / step_m * (1.0 - _GUARD_SHRINK)  # the chord is nearly linear in alpha too
+        for _ in range(GUARD_ITERATIONS):  # rescaling attempts before it gives up and stands still
+            alpha *= step_max_m / step_m * (1.0 - GUARD_SHRINK)  # just below the cap (the chord is ~linear in alpha)
             q_try = self._q_ref + alpha * (out.q_ref_next_rad - self._q_ref)
             chord_m = math.dist(self.kin.grip_position(q_try).tolist(), p_ref)
             step_m = max(alpha * tangent_unit_m, chord_m)
