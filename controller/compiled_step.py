@@ -691,8 +691,8 @@ class CompiledPeriod:
             status = QP_STATUSES[int(O[O_QP_STATUS])]
             active: tuple[str, ...] = ()
             if O[O_N_FLAGS] > 0.5:
-                active = tuple(name for name, flag in zip(self._qp_names, O[O_FLAGS:O_FLAGS + len(self._qp_names)].tolist())
-                               if flag > 0.5)
+                flags = O[O_FLAGS:O_FLAGS + len(self._qp_names)].tolist()
+                active = tuple(name for name, flag in zip(self._qp_names, flags) if flag > 0.5)
             o = O[O_M:O_CAPPED].tolist()
             law = LawOutput(o[0], o[1], o[2], o[3], (o[4], o[5], o[6]), o[7], o[8], status,
                             0.0 if o[9] < 2.0 else math.nan, active, (o[10], o[11], o[12]))  # QP called: not timed
