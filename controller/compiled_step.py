@@ -615,8 +615,7 @@ def supports(ctrl: AdmittanceController) -> bool:
                   and (ctrl._axis_qp is None or (type(ctrl._axis_qp) is AxisQp and ctrl._axis_qp.kernel is not None)))
     else:
         law_ok = False
-    return (law_ok and ctrl._monitor is None and ctrl._tank is None and ctrl._joint_refs.kernel_constants is not None
-            and ctrl.kin.mjcf_path is not None)
+    return law_ok and ctrl._monitor is None and ctrl._tank is None and ctrl._joint_refs.kernel_constants is not None
 
 
 class CompiledPeriod:
