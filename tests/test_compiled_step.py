@@ -151,7 +151,11 @@ def assert_same(a: StepResult, b: StepResult, where: str) -> None:
     la, lb = da.law, db.law
     for field in la._fields:
         x, y = getattr(la, field), getattr(lb, field)
-        if field == "qp_solve_us":  # the compiled period does not time the QP inside it (nan)
+        if field == "d_semi_axes_Ns_per_m" and abs(la.c) <= 1e-12 and abs(lb.c) <= 1e-12:
+            # a push exactly across v1 (c = 0 to rounding): the semi-axis along v1 is d_min or d_back by the sign
+            # of c's last bits, which the engines' 1-ulp norms may flip; d itself is continuous there (checked above)
+            assert np.allclose(x[1:], y[1:], rtol=TOL, atol=TOL), f"{where}: law.{field} {x} != {y}"
+        elif field == "qp_solve_us":  # the compiled period does not time the QP inside it (nan)
             assert (x > 0.0 or math.isnan(x)) == (y > 0.0 or math.isnan(y)), f"{where}: {field} {x} {y}"
         elif isinstance(x, float):
             assert math.isclose(x, y, rel_tol=TOL, abs_tol=TOL) or (math.isnan(x) and math.isnan(y)), \
