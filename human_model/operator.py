@@ -9,7 +9,8 @@ Per period, from the TRUE handle state (p, v):
        unknown_goal the plan re-anchored to the felt handle; probe a fan of directions (search.py), follow the
                     easiest by extremum seeking, probe again after a stall (a wall) or a heavy feeling, stop
                     when the fan says every way is heavy or the easy way turned back;
-       stiff_arm    back-and-forth along the task's axis with the co-contraction stiffness;
+       stiff_arm    back-and-forth along the task's axis with the co-contraction stiffness (layer 2, touch, is
+                    not stepped: nothing felt changes a co-contracted stroke);
      σ never exceeds what the preferred force buys against the felt load (F_pref / R̂), nor a speed that
      would reach the column in less than `CONTACT_TIME_S`;
   4. neural target: v_d = σh + g_vis·e_seen  (e_seen: the plan as it was, minus the handle as seen,
@@ -238,44 +239,49 @@ class Operator:
         # 1. perception
         plan = self._plan
         sx, sy, sz, qx, qy, qz = self.visual.push_read(t, (px, py, pz, plan[0], plan[1], plan[2]))  # seen handle, own plan then
-        fhx, fhy, fhz, vhx, vhy, vhz, dither_felt, tag_felt, phx, phy = self.haptic.read(t)
-        felt_speed = sqrt(vhx * vhx + vhy * vhy + vhz * vhz)
-        felt_force = sqrt(fhx * fhx + fhy * fhy + fhz * fhz)
-        # 2. touch: FeltResistance.feel, ExtremumSeeker.update (haptics.py) and EffortPace.update (planner.py)
-        # inlined, the same arithmetic in the same order on those objects' state (three calls fewer per period)
-        felt, seeker, pace = self.felt, self.seeker, self.pace
-        if not (felt_speed < MOVING_SPEED_M_PER_S or felt_force < MIN_FELT_FORCE_N):  # moving and pushing: felt
-            log_r = log(felt_force / felt_speed)  # ln R, R = |f|/|v|
-            w = dt / RESISTANCE_FILTER_S  # R̂: smoothed in log
-            felt.log_value += (log_r - felt.log_value) * (1.0 if 1.0 < w else w)
-            # extremum seeking: ln R washed out (τ = 1/f), times the dither the felt force was pushed with
-            # (efference copy), averaged over one dither period: ĝ ≈ d ln R/dθ; unsteady samples only reset the washout
-            if seeker.log_r_slow is None or not self._listening:
-                seeker.log_r_slow = log_r
-            else:
-                high_pass = log_r - seeker.log_r_slow
-                w = dt / seeker.washout_s
-                seeker.log_r_slow += high_pass * (1.0 if 1.0 < w else w)
-                amp = seeker.amp_rad
-                if amp > 0.0:
-                    demod = high_pass * dither_felt * 2.0 / (amp * amp)
-                    w = dt / seeker.average_s
-                    seeker.gradient += (demod - seeker.gradient) * (1.0 if 1.0 < w else w)
-            if tag_felt >= 0 and self.sweep is not None:
-                self.sweep.feel(int(tag_felt), log_r)
-        # the pace: d ln κ/dt = rate·(1 − F/F_pref), F the felt force smoothed over FORCE_FILTER_S, κ ∈ [κ_min, 1]
-        w = dt / FORCE_FILTER_S
-        pace.force_N += (felt_force - pace.force_N) * (1.0 if 1.0 < w else w)
-        log_pace = pace.log_pace + dt * pace.rate_per_s * (1.0 - pace.force_N / pace.preferred_force_N)
-        log_pace = _LOG_PACE_MIN if _LOG_PACE_MIN > log_pace else log_pace
-        pace.log_pace = log_pace = 0.0 if 0.0 < log_pace else log_pace
-        kappa = exp(log_pace)
-        r_felt = exp(felt.log_value)  # R̂ [N·s/m]
-        # 3. plan; the intent waits for a handle that lags beyond what the arm can pull (peak force / K_h)
         if stiff:
+            # A co-contracted arm drives the stroke by its impedance: nothing it feels changes what it does (no
+            # effort pacing, no haptic steering, no release by feel), so the touch layer is not stepped; and
+            # (unless the task asks for it) no delayed visual correction, so that what oscillates in the
+            # stability sweep is the robot coupled to a stiff arm, not the operator's own delayed loops.
             dither = 0.0
             self._plan_stiff(t_rel)
+            r_hat = RESISTANCE_PRIOR_NS_PER_M
         else:
+            fhx, fhy, fhz, vhx, vhy, vhz, dither_felt, tag_felt, phx, phy = self.haptic.read(t)
+            felt_speed = sqrt(vhx * vhx + vhy * vhy + vhz * vhz)
+            felt_force = sqrt(fhx * fhx + fhy * fhy + fhz * fhz)
+            # 2. touch: FeltResistance.feel, ExtremumSeeker.update (haptics.py) and EffortPace.update (planner.py)
+            # inlined, the same arithmetic in the same order on those objects' state (three calls fewer per period)
+            felt, seeker, pace = self.felt, self.seeker, self.pace
+            if not (felt_speed < MOVING_SPEED_M_PER_S or felt_force < MIN_FELT_FORCE_N):  # moving and pushing: felt
+                log_r = log(felt_force / felt_speed)  # ln R, R = |f|/|v|
+                w = dt / RESISTANCE_FILTER_S  # R̂: smoothed in log
+                felt.log_value += (log_r - felt.log_value) * (1.0 if 1.0 < w else w)
+                # extremum seeking: ln R washed out (τ = 1/f), times the dither the felt force was pushed with
+                # (efference copy), averaged over one dither period: ĝ ≈ d ln R/dθ; unsteady samples only reset the washout
+                if seeker.log_r_slow is None or not self._listening:
+                    seeker.log_r_slow = log_r
+                else:
+                    high_pass = log_r - seeker.log_r_slow
+                    w = dt / seeker.washout_s
+                    seeker.log_r_slow += high_pass * (1.0 if 1.0 < w else w)
+                    amp = seeker.amp_rad
+                    if amp > 0.0:
+                        demod = high_pass * dither_felt * 2.0 / (amp * amp)
+                        w = dt / seeker.average_s
+                        seeker.gradient += (demod - seeker.gradient) * (1.0 if 1.0 < w else w)
+                if tag_felt >= 0 and self.sweep is not None:
+                    self.sweep.feel(int(tag_felt), log_r)
+            # the pace: d ln κ/dt = rate·(1 − F/F_pref), F the felt force smoothed over FORCE_FILTER_S, κ ∈ [κ_min, 1]
+            w = dt / FORCE_FILTER_S
+            pace.force_N += (felt_force - pace.force_N) * (1.0 if 1.0 < w else w)
+            log_pace = pace.log_pace + dt * pace.rate_per_s * (1.0 - pace.force_N / pace.preferred_force_N)
+            log_pace = _LOG_PACE_MIN if _LOG_PACE_MIN > log_pace else log_pace
+            pace.log_pace = log_pace = 0.0 if 0.0 < log_pace else log_pace
+            kappa = exp(log_pace)
+            r_felt = exp(felt.log_value)  # R̂ [N·s/m]
+            # 3. plan; the intent waits for a handle that lags beyond what the arm can pull (peak force / K_h)
             dither = seeker.amp_rad * sin(seeker.omega_rad_s * t_rel + seeker.phase_rad)  # ExtremumSeeker.dither_rad
             h_path = self.h_path
             lag = (qx - sx) * h_path[0] + (qy - sy) * h_path[1]
@@ -292,17 +298,19 @@ class Operator:
                 tau = pp.haptic_delay_s
                 plan[0], plan[1] = phx + vhx * tau, phy + vhy * tau
                 dither = self._plan_unknown(dt, t_rel, kappa, dither, effort_speed, sx, sy, felt_speed)
+            r_hat = r_felt
         sigma, (hx, hy, hz) = self.sigma_m_s, self.h
-        # SteadyPace.update (haptics.py) inlined: the seeker listens once |dσ/dt| < 1.5 σ/s has held 0.5 s
-        steady = self.steady
-        if dt > 0.0:
-            w = dt / SPEED_FILTER_S
-            w = 1.0 if 1.0 < w else w
-            steady.rate_m_s2 += ((sigma - steady.speed_m_s) / dt - steady.rate_m_s2) * w
-            steady.speed_m_s = sigma
-        is_steady = sigma > MOVING_SPEED_M_PER_S and abs(steady.rate_m_s2) < STEADY_RATE_PER_S * sigma
-        steady.steady_for_s = steady.steady_for_s + dt if is_steady else 0.0
-        self._listening = steady.steady_for_s >= STEADY_HOLD_S
+        if not stiff:
+            # SteadyPace.update (haptics.py) inlined: the seeker listens once |dσ/dt| < 1.5 σ/s has held 0.5 s
+            steady = self.steady
+            if dt > 0.0:
+                w = dt / SPEED_FILTER_S
+                w = 1.0 if 1.0 < w else w
+                steady.rate_m_s2 += ((sigma - steady.speed_m_s) / dt - steady.rate_m_s2) * w
+                steady.speed_m_s = sigma
+            is_steady = sigma > MOVING_SPEED_M_PER_S and abs(steady.rate_m_s2) < STEADY_RATE_PER_S * sigma
+            steady.steady_for_s = steady.steady_for_s + dt if is_steady else 0.0
+            self._listening = steady.steady_for_s >= STEADY_HOLD_S
         # 4. neural target
         g = pp.visual_gain_per_s
         ex, ey, ez = qx - sx, qy - sy, qz - sz
@@ -318,14 +326,8 @@ class Operator:
             if dist < self.safe_radius_m:  # the handle is seen inside the half margin
                 ex, ey = self._keep_clear(dx, dy, dist, ex, ey, outer=False)  # nor correcting through the column
                 ex, ey = self._push_off(dx, dy, dist, ex, ey)
-        r_hat = r_felt
-        if stiff:
-            # A co-contracted arm drives the stroke by its impedance: no effort pacing from the felt load and
-            # (unless the task asks for it) no delayed visual correction, so that what oscillates in the
-            # stability sweep is the robot coupled to a stiff arm, not the operator's own delayed loops.
-            r_hat = RESISTANCE_PRIOR_NS_PER_M
-            if not task.stiff_arm_visual_correction:
-                g = 0.0
+        if stiff and not task.stiff_arm_visual_correction:
+            g = 0.0
         vdx, vdy, vdz = sigma * hx + g * ex, sigma * hy + g * ey, sigma * hz + g * ez
         lead = r_hat / k_h
         tx, ty, tz, nx, ny, nz = step_both(self.tremor, self.noise, dt)  # tremor (into x_d), force noise
@@ -340,7 +342,8 @@ class Operator:
             s = peak_N / norm
             fx, fy, fz = fx * s, fy * s, fz * s
         fx, fy, fz = fx - m_hand * ax + nx, fy - m_hand * ay + ny, fz - m_hand * az + nz
-        self.haptic.push(t, (fx, fy, fz, vx, vy, vz, dither, self._probe_tag, px, py))
+        if not stiff:
+            self.haptic.push(t, (fx, fy, fz, vx, vy, vz, dither, self._probe_tag, px, py))
         if dt > 0.0:
             plan[0] += sigma * hx * dt
             plan[1] += sigma * hy * dt
@@ -652,6 +655,7 @@ class Operator:
 
     def _let_go(self, phase: Phase) -> OperatorOutput:
         self.phase = phase
-        diag = OperatorDiagnostics(np.array(self._plan), 0.0, self.felt.value_Ns_per_m, np.array(self.h), phase.value)
+        r_hat = RESISTANCE_PRIOR_NS_PER_M if self._stiff else self.felt.value_Ns_per_m  # as `step` reports it
+        diag = OperatorDiagnostics(np.array(self._plan), 0.0, r_hat, np.array(self.h), phase.value)
         self._released_output = OperatorOutput(np.zeros(3), True, diag)
         return self._released_output
