@@ -109,6 +109,21 @@ class Phase(StrEnum):
 _CORRECT, _PROBE, _EXPLORE, _STOP = Phase.CORRECT, Phase.PROBE, Phase.EXPLORE, Phase.STOP  # for the period's checks
 
 
+def stiff_arm_stroke(task: Task, t_rel_s: float) -> tuple[float, float]:
+    """The stiff-arm plan's (offset along the task's axis [m], its rate [m/s]) at t_rel_s: back-and-forth of the
+    task's amplitude and rate, the amplitude faded in over the first cycle (minimum jerk)."""
+    w = 2.0 * math.pi * task.stiff_arm_freq_Hz
+    ramp_s = 1.0 / task.stiff_arm_freq_Hz
+    x = t_rel_s / ramp_s
+    if x < 1.0:  # the first cycle: the amplitude ramps up (minimum jerk)
+        amp = task.stiff_arm_amplitude_m * min_jerk_position(x)
+        amp_rate = task.stiff_arm_amplitude_m * min_jerk_speed(x) / ramp_s
+    else:
+        amp, amp_rate = task.stiff_arm_amplitude_m, 0.0
+    wave = sin(w * t_rel_s)
+    return amp * wave, amp_rate * wave + amp * w * cos(w * t_rel_s)
+
+
 class OperatorDiagnostics(NamedTuple):
     p_world_intended: np.ndarray  # (3,) neural target x_d [m]
     v_planned_m_s: float  # planned speed σ [m/s]
@@ -583,19 +598,8 @@ class Operator:
 
     def _plan_stiff(self, t_rel: float) -> None:
         """Back-and-forth of the task's amplitude and rate, faded in over one cycle; the plan is set directly."""
-        task = self.task
-        w = 2.0 * math.pi * task.stiff_arm_freq_Hz
-        ramp_s = 1.0 / task.stiff_arm_freq_Hz
-        x = t_rel / ramp_s
-        if x < 1.0:  # the first cycle: the amplitude ramps up (minimum jerk)
-            amp = task.stiff_arm_amplitude_m * min_jerk_position(x)
-            amp_rate = task.stiff_arm_amplitude_m * min_jerk_speed(x) / ramp_s
-        else:
-            amp, amp_rate = task.stiff_arm_amplitude_m, 0.0
-        wave = sin(w * t_rel)
-        offset = amp * wave
-        rate = amp_rate * wave + amp * w * cos(w * t_rel)
-        ux, uy, uz = task.stiff_arm_axis
+        offset, rate = stiff_arm_stroke(self.task, t_rel)
+        ux, uy, uz = self.task.stiff_arm_axis
         p0 = self._p0
         self._plan[:] = (p0[0] + offset * ux, p0[1] + offset * uy, p0[2] + offset * uz)
         self.sigma_m_s = abs(rate)

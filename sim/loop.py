@@ -52,7 +52,6 @@ def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = (), stop: Callable[[], str] 
     """Run a set-up closed loop until release, fault or timeout, then the hands-off check. `stop`, called after
     every period, may end the trial as a fault by returning its reason (e.g. the virtual IRC5's "no_reference":
     the controller on the far side of the link stopped answering); "" goes on."""
-    T = loop.plant.cfg.period_s
     # The bound methods, looked up once for the whole trial rather than on every period
     period, status = loop.period, loop.status
     before = tuple(h.before_period for h in hooks)
@@ -71,6 +70,14 @@ def run(loop: ClosedLoop, hooks: tuple[Hook, ...] = (), stop: Callable[[], str] 
                 end, fault = End.FAULT, reason
         if end:
             break
+    return finish(loop, rec, end, fault, hooks, stop)
+
+
+def finish(loop: ClosedLoop, rec: PeriodRecord, end: End, fault: str, hooks: tuple[Hook, ...] = (),
+           stop: Callable[[], str] | None = None) -> LoopOutcome:
+    """A trial's outcome once its last period `rec` ended it (`end`, `fault`): its end time and, unless it ended
+    as a fault, the hands-off check (the hooks' optional `after_hands_off` see its periods; `stop` as in `run`)."""
+    T = loop.plant.cfg.period_s
     released = rec.operator is not None and bool(rec.operator.released)
     t_end_s = loop.k * T if end == End.TIMEOUT and not released else rec.t_s + T - loop.t0_s  # the hard stop: n T
     outcome = LoopOutcome(end, fault, t_end_s, loop.k)

@@ -64,10 +64,12 @@ def _quiet_warning(message: str) -> None:
 class Plant:
     """MuJoCo IRB140 scene with delayed joint references and a hand force at `grip`."""
 
-    def __init__(self, cfg: PlantConfig = PlantConfig(), scene_path: Path = SCENE_PATH) -> None:
+    def __init__(self, cfg: PlantConfig = PlantConfig(), scene_path: Path = SCENE_PATH,
+                 model: mujoco.MjModel | None = None) -> None:
+        """The scene at scene_path, or `model` (another plant's, shared: see `sibling`)."""
         self.cfg = cfg
         mujoco.set_mju_user_warning(_quiet_warning)
-        self.model = mujoco.MjModel.from_xml_path(str(scene_path))
+        self.model = mujoco.MjModel.from_xml_path(str(scene_path)) if model is None else model
         self.model.opt.timestep = cfg.physics_dt_s
         self.data = mujoco.MjData(self.model)
         self._grip = self.model.site("grip").id
@@ -90,6 +92,14 @@ class Plant:
         self._p_handle_com = d.xipos[self._handle]
         self._xfrc_handle = d.xfrc_applied[self._handle]
         self._warning_counts = d.warning.number  # (mjNWARNING,) live view of the counters
+
+    def sibling(self, cfg: PlantConfig) -> Plant:
+        """Another plant on this one's MjModel (not parsed again) with its own MjData: trials run side by side
+        (sim/lockstep.py). `cfg` may differ in its servo delay only: the model's timestep is shared."""
+        if cfg.physics_dt_s != self.cfg.physics_dt_s:
+            raise SimConfigError(f"a sibling plant shares the model's timestep {self.cfg.physics_dt_s} s; "
+                                 f"plant.physics_dt_s={cfg.physics_dt_s} differs")
+        return Plant(cfg, model=self.model)
 
     def reset(self, q_rad: np.ndarray, goal_xy: np.ndarray | None = None, start_xy: np.ndarray | None = None) -> PlantState:
         """Place the robot at rest at `q_rad` with the servo holding it; clear the delay line."""

@@ -90,22 +90,18 @@ class TrajectoryLog:
         pass
 
     def after_period(self, rec: PeriodRecord) -> None:
-        d, plant, out = rec.step.diag, rec.plant, rec.operator
-        law = d.law
-        self._append(
-            (
-                rec.t_s,
-                plant.p_world_grip,
-                plant.v_world_grip,
-                out.force_world_N,
-                d.f_world_N,
-                law.m_xy_kg,
-                law.d_xy_Ns_per_m,
-                law.v1,
-                getattr(getattr(out, "diag", None), "p_world_intended", _NO_POINT),  # a plug-in may not say
-                d.holding,
-            )
-        )
+        plant, out = rec.plant, rec.operator
+        p_intended = getattr(getattr(out, "diag", None), "p_world_intended", _NO_POINT)  # a plug-in may not say
+        self.add(rec.t_s, plant.p_world_grip, plant.v_world_grip, out.force_world_N, rec.step.diag, p_intended)
+
+    def add(self, t_s: float, p_grip: np.ndarray, v_grip: np.ndarray, f_hand: np.ndarray, diag: Any,
+            p_intended: np.ndarray) -> None:
+        """One period's row from its parts (a lockstep of trials, sim/lockstep.py, has no operator output):
+        the period's time, the plant's grip state at its start, the hand force, the controller's Diagnostics and
+        the operator's intended point."""
+        law = diag.law
+        self._append((t_s, p_grip, v_grip, f_hand, diag.f_world_N, law.m_xy_kg, law.d_xy_Ns_per_m, law.v1, p_intended,
+                      diag.holding))
 
     def result(self, t0_s: float) -> TrialLog:
         if not self._rows:
@@ -163,16 +159,21 @@ def run_trial(
     return TrialResult(outcome, log.result(loop.t0_s), np.asarray(spec.task.p_goal_world, float), tally.summary())
 
 
-def start_loop(spec: TrialSpec, controller: Controller, operator: Operator | OperatorFactory | None = None) -> ClosedLoop:
+def start_loop(spec: TrialSpec, controller: Controller, operator: Operator | OperatorFactory | None = None,
+               plant: Plant | None = None) -> ClosedLoop:
     """The trial of `spec` set up with `controller` (the robot placed at the task's start, the hands-off tare,
     the controller reset and tared, the operator made): what `run_trial` runs, for a loop driven elsewhere (the
-    virtual IRC5 of sim/virtual_irc5.py runs it with a controller on the far side of an EGM link)."""
+    virtual IRC5 of sim/virtual_irc5.py runs it with a controller on the far side of an EGM link). `plant`: the
+    plant to run it on (default: this process's plant of spec.sim.plant, reused trial after trial)."""
     if spec.controller.period_s != spec.sim.plant.period_s:
         raise SimConfigError(
             f"controller period_s={spec.controller.period_s} must equal sim.plant.period_s={spec.sim.plant.period_s}"
         )
     rng = np.random.default_rng(np.random.SeedSequence([spec.seed, 0x5E5]))
-    plant = _plant(spec.sim.plant)
+    if plant is None:
+        plant = _plant(spec.sim.plant)
+    elif plant.cfg != spec.sim.plant:
+        raise SimConfigError(f"the plant given runs {plant.cfg}, the trial asks for {spec.sim.plant}")
     task = spec.task
     if operator is None:
         operator = operator_factory(spec.operator)

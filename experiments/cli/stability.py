@@ -32,7 +32,7 @@ from experiments.cli.arguments import add_execution_arguments, add_save_logs_arg
 from experiments.sweeps.executors import default_workers
 from experiments.sweeps.table_io import writable_dir
 from experiments.sweeps.config import load_sweep_config
-from experiments.sweeps.executors import run_sweep
+from experiments.sweeps.executors import Batching, run_sweep
 from experiments.faults.report import TrialEvents, count_faults, fault_table
 from experiments.stability.compare import (
     ARM_DAMPING_RATIOS_S,
@@ -54,7 +54,10 @@ from experiments.stability.sweep import (
     criterion_text,
     jobs,
     line_points,
+    LOCKSTEP_TRIALS,
+    lockstep_key,
     simulate_point,
+    simulate_points,
 )
 from experiments.stability import law_sweep
 from experiments.thesis import THESIS
@@ -265,7 +268,8 @@ def run_method(cfg: StabilityConfig, out_dir: Path, args: argparse.Namespace) ->
         )
         config_text = tomli_w.dumps(to_dict(cfg))
         result = run_sweep(todo, simulate_point, StabilityRow, out_dir / CSV_FILE, config_text, workers,
-                           args.backend, args.address, progress=not args.quiet)
+                           args.backend, args.address, progress=not args.quiet,
+                           batch=Batching(simulate_points, lockstep_key, LOCKSTEP_TRIALS))
         rows = result.rows
         rec = analyse(cfg, rows)
         rec_2hz = analyse(cfg, [r._replace(stable=r.stable_2hz) for r in rows])

@@ -47,7 +47,7 @@ import dataclasses
 import functools
 import math
 import zlib
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -292,6 +292,32 @@ def simulate_point(job: StabilityJob) -> StabilityRow:
                         *trial.faults)
 
 
+LOCKSTEP_TRIALS = 16  # points stepped together (sim/lockstep.py): their MjData stay in a core's L2 cache
+
+
+def lockstep_key(job: StabilityJob) -> Hashable:
+    """What the points of one lockstep share: the sweep (task, seed, volunteer) and the plant delay."""
+    return (job.config, job.delay_periods, job.logs_dir)
+
+
+def simulate_points(batch: tuple[StabilityJob, ...]) -> tuple[StabilityRow, ...]:
+    """The points of one `lockstep_key`, stepped together where sim.lockstep can (the sweep's quiet stiff arm,
+    no trial logs to write), else one after another; the rows are `simulate_point`'s either way."""
+    from sim.lockstep import run_lockstep, unsupported
+
+    cfg = batch[0].config
+    specs = [stiff_arm_spec(cfg, constant_controller(j.m_kg, j.d_Ns_per_m, cfg.stages), cfg.p_start_world_m,
+                            j.delay_periods, j.arm_stiffness_N_per_m) for j in batch]
+    if len(batch) == 1 or batch[0].logs_dir or unsupported(specs):
+        return tuple(simulate_point(job) for job in batch)
+    rows = []
+    for job, spec, res in zip(batch, specs, run_lockstep(specs)):
+        trial = classify(cfg, spec, res)
+        rows.append(StabilityRow(job.delay_periods, job.m_kg, job.d_Ns_per_m, job.arm_stiffness_N_per_m,
+                                 *trial.verdict, *trial.faults))
+    return tuple(rows)
+
+
 class Verdict(NamedTuple):
     """A stiff-arm trial's classification: the StabilityRow's columns after the point's key, before the faults."""
 
@@ -318,15 +344,13 @@ class StiffArmTrial(NamedTuple):
     window: np.ndarray  # (n,) bool: the log's periods after settle_s, the ones the index judges
 
 
-def stiff_arm_trial(cfg: StabilityConfig, controller: Any, goal_world_m: Sequence[float], delay_periods: int,
-                    arm_stiffness_N_per_m: float, log_path: str = "", log_meta: dict | None = None) -> StiffArmTrial:
-    """One stiff-arm trial of `cfg`'s task with any controller configuration (a ControllerConfig) and goal (the
-    controller's; the stiff-arm operator ignores it), classified as the sweep classifies its points. If `log_path`
-    is set, the trial's per-period log is written there with `log_meta` (then its seed and how it ended) as its
-    metadata (experiments/logs.py)."""
+def stiff_arm_spec(cfg: StabilityConfig, controller: Any, goal_world_m: Sequence[float], delay_periods: int,
+                   arm_stiffness_N_per_m: float) -> Any:
+    """The sim.trial.TrialSpec of one stiff-arm trial of `cfg`'s task with any controller configuration (a
+    ControllerConfig) and goal (the controller's; the stiff-arm operator ignores it)."""
     from human_model.task import Task
     from sim.plant import PlantConfig
-    from sim.trial import SimConfig, TrialSpec, run_trial
+    from sim.trial import SimConfig, TrialSpec
 
     task = Task(
         p_start_world=cfg.p_start_world_m,
@@ -337,23 +361,39 @@ def stiff_arm_trial(cfg: StabilityConfig, controller: Any, goal_world_m: Sequenc
         stiff_arm_freq_Hz=cfg.stroke_freq_Hz,
         stiff_arm_axis=cfg.stroke_axis,
     )
-    volunteer = stiff_volunteer(cfg, arm_stiffness_N_per_m)
-    seed = trial_seed(cfg)
     sim = SimConfig(plant=PlantConfig(delay_periods=delay_periods))
+    return TrialSpec(controller, stiff_volunteer(cfg, arm_stiffness_N_per_m), task, trial_seed(cfg), sim)
+
+
+def stiff_arm_trial(cfg: StabilityConfig, controller: Any, goal_world_m: Sequence[float], delay_periods: int,
+                    arm_stiffness_N_per_m: float, log_path: str = "", log_meta: dict | None = None) -> StiffArmTrial:
+    """One stiff-arm trial (`stiff_arm_spec`), classified as the sweep classifies its points. If `log_path` is
+    set, the trial's per-period log is written there with `log_meta` (then its seed and how it ended) as its
+    metadata (experiments/logs.py)."""
+    from sim.trial import run_trial
+
+    spec = stiff_arm_spec(cfg, controller, goal_world_m, delay_periods, arm_stiffness_N_per_m)
     hooks = ()
     if log_path:
         from experiments.logs import LogRecorder
 
         hooks = (LogRecorder(),)
-    res = run_trial(TrialSpec(controller, volunteer, task, seed, sim), hooks)
-    log, outcome = res.log, res.outcome
+    res = run_trial(spec, hooks)
     if log_path:
         from experiments import logs
 
-        meta = {**(log_meta or {}), "seed": seed, "end": outcome.end, "fault": outcome.fault, "t_end_s": outcome.t_end_s}
+        outcome = res.outcome
+        meta = {**(log_meta or {}), "seed": spec.seed, "end": outcome.end, "fault": outcome.fault,
+                "t_end_s": outcome.t_end_s}
         logs.write(Path(log_path), hooks[0], meta)
+    return classify(cfg, spec, res)
+
+
+def classify(cfg: StabilityConfig, spec: Any, res: Any) -> StiffArmTrial:
+    """A stiff-arm trial's verdict from its sim.trial.TrialResult `res` (module docstring)."""
+    log, outcome, volunteer = res.log, res.outcome, spec.volunteer
     window = log.t_s >= cfg.settle_s
-    dt_s = sim.plant.period_s
+    dt_s = spec.sim.plant.period_s
     # The controller's force stop is latched and ends the trial as the loop fault "force_limit", at any time
     # (also before settle_s, where the window would see nothing). A hold on any other fault after settle_s
     # leaves a force record the index cannot judge. Both, like every loop fault, count as unstable.
@@ -368,7 +408,7 @@ def stiff_arm_trial(cfg: StabilityConfig, controller: Any, goal_world_m: Sequenc
         thresholds_2hz = dataclasses.replace(cfg.thresholds, band_hz=VOLUNTARY_BAND_HZ)
         idx_2hz = oscillation_index(log.f_meas[window], dt_s, thresholds_2hz, floor_N)
     verdict = Verdict(
-        cfg.arm_damping_ratio_s * arm_stiffness_N_per_m,
+        cfg.arm_damping_ratio_s * volunteer.cocontraction_stiffness_N_per_m,  # B = ratio·K (stiff_volunteer)
         not (idx.oscillating or broke),
         idx.hf_share,
         idx.hf_rms_N,
@@ -379,7 +419,7 @@ def stiff_arm_trial(cfg: StabilityConfig, controller: Any, goal_world_m: Sequenc
         safety_stop,
         outcome.end,
         outcome.fault,
-        seed,
+        spec.seed,
     )
     return StiffArmTrial(verdict, res.faults, log, window)
 

@@ -172,6 +172,24 @@ def _connect(ray: Any, address: str) -> None:
 # --- the resumable sweep table -------------------------------------------------------------------
 
 
+class Batching(NamedTuple):
+    """How `run_sweep` groups its jobs: `fn(jobs)` runs a tuple of jobs of one `key` and gives their rows, in
+    order; a batch holds at most `size` jobs. `fn` must be a module-level function (pickled by reference)."""
+
+    fn: Callable[[tuple[Any, ...]], Sequence[Any]]
+    key: Callable[[Any], Hashable]
+    size: int
+
+    def chunks(self, jobs: Sequence[Any]) -> list[tuple[Any, ...]]:
+        """The jobs in batches: by key (in the order each key first appears), then in job order, `size` at most."""
+        if isinstance(self.size, bool) or not isinstance(self.size, int) or self.size < 1:
+            raise ExperimentConfigError(f"batch size={self.size!r} must be an integer >= 1")
+        groups: dict[Hashable, list[Any]] = {}
+        for job in jobs:
+            groups.setdefault(self.key(job), []).append(job)
+        return [tuple(group[i:i + self.size]) for group in groups.values() for i in range(0, len(group), self.size)]
+
+
 class SweepRun(NamedTuple):
     rows: tuple[Any, ...]  # one per job, in job order
     n_resumed: int  # rows found already in the file
@@ -188,12 +206,15 @@ def run_sweep(
     backend: str = "local",
     address: str | None = None,
     progress: bool = True,
+    batch: Batching | None = None,
 ) -> SweepRun:
     """Run the jobs whose key is not yet a row of csv_path; each row is appended as it finishes.
 
     Jobs and rows are NamedTuples with a `key` property; a row's fields are int, float, bool or str.
     `config_text` (what determines the results) is kept next to the table as config.toml (the name every
     results folder uses; `--config` reloads it); a folder holding a different configuration is not resumed.
+    `batch`: run the pending jobs in batches instead, `batch.fn(jobs)` giving their rows (e.g. trials stepped in
+    lockstep); each batch's rows are appended when it finishes.
     """
     run = executor(backend, address)
     csv_path = Path(csv_path)
@@ -213,7 +234,10 @@ def run_sweep(
         bar.update(1)
 
     try:
-        run(trial_fn, pending, workers, finished)
+        if batch is None:
+            run(trial_fn, pending, workers, finished)
+        else:
+            run(batch.fn, batch.chunks(pending), workers, lambda rows: [finished(row) for row in rows])
     finally:
         bar.close()
         table.close()
