@@ -218,16 +218,26 @@ class ClosedLoop:
     def period(self, f_hand_world_N: np.ndarray | None = None, enabled: bool = True) -> PeriodRecord:
         """One period. The operator's force, or `f_hand_world_N` when given (an external push; the operator is
         not stepped); `enabled` is the handle's enabling switch."""
-        k, state, plant, t0 = self.k, self.state, self.plant, self.t0_s
-        t = t0 + k * self._period_s  # t_next_s
+        state, t0 = self.state, self.t0_s
         out = None
         if f_hand_world_N is None:
             operator = self.operator
             if operator is not None:
+                t = t0 + self.k * self._period_s  # t_next_s, as `control` computes it
                 out = operator.step(t - t0, state.p_world_grip, state.v_world_grip)
                 f_hand_world_N = out.force_world_N
             else:
                 f_hand_world_N = np.zeros(3)
+        rec = self.control(out, enabled)
+        self.actuate(rec, f_hand_world_N)
+        return rec
+
+    def control(self, operator_output: Any = None, enabled: bool = True) -> PeriodRecord:
+        """The next period's first half: the sensor read (a fault injector, if any, then corrupts what the controller
+        receives) and the controller's step. `operator_output`: what the operator gave for this period, recorded as
+        such (a lockstep steps its operators elsewhere, sim/lockstep.py). `actuate` ends the period."""
+        k, state, plant = self.k, self.state, self.plant
+        t = self.t0_s + k * self._period_s  # t_next_s
         w, t_sample = self.sensor.read(plant.data, t)
         self._w_physical = w
         meas = Measurement(t, w, t_sample, state.q_rad, state.qd_rad_s, enabled)
@@ -236,14 +246,19 @@ class ClosedLoop:
             meas = injector.measurement(k, meas)
             injector.before_step(k, t, self.controller)
         step = self.controller.step(meas)
-        rec = PeriodRecord(k, t, state, out, meas.w_sensor, meas.t_sample_s, step)
-        command = step.command
+        return PeriodRecord(k, t, state, operator_output, meas.w_sensor, meas.t_sample_s, step)
+
+    def actuate(self, rec: PeriodRecord, f_hand_world_N: np.ndarray) -> None:
+        """The period's second half, after `control` gave `rec`: the plant advances on its command, with the hand's
+        force held over the period."""
+        command = rec.step.command
+        plant = self.plant
         self.state = plant.advance(command.q_ref_rad, command.qd_ref_rad_s, f_hand_world_N)
+        injector = self.injector
         if injector is not None:
-            injector.after_step(k, t, plant)
+            injector.after_step(rec.k, rec.t_s, plant)
             self.state = plant.state()
-        self.k = k + 1
-        return rec
+        self.k = rec.k + 1
 
     def status(self, rec: PeriodRecord) -> tuple[End, LoopFault]:
         """After the period `rec`: (FAULT, why), (RELEASED | TIMEOUT, NONE) or (RUNNING, NONE)."""

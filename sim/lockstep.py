@@ -8,10 +8,9 @@ phase by phase over the trials still running,
   2. each trial's FT sensor read and controller step;
   3. each trial's plant advance (its own MjData on one shared MjModel: `Plant.sibling`);
   4. each trial's log row, fault tally and end check (`ClosedLoop.status`).
-Within a trial these are the objects and calls of `ClosedLoop.period` and `sim.loop.run`, in their order; what
-differs is that N operators are one numpy step and that each phase's code runs N times in a row, so it stays in
-the processor's caches (a period's controller step costs about half as much hot as it does between the operator
-and MuJoCo). A trial that ended leaves the lockstep and runs its hands-off check alone (`sim.loop.finish`).
+Within a trial these are the calls of `ClosedLoop.period` (its halves `control` and `actuate`) and of
+`sim.loop.run`, in their order; what differs is that N operators are one numpy step and that each phase's code
+runs N times in a row. A trial that ended leaves the lockstep and runs its hands-off check alone (`sim.loop.finish`).
 Each trial's result is run_trial's (tests/test_lockstep.py holds them equal).
 
 `unsupported(specs)` says why a set of trials needs run_trial instead: another operator than the synthetic human's
@@ -27,10 +26,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from controller.types import Measurement
 from human_model.stiff_arm_batch import StiffArmBatch
 from human_model.stiff_arm_batch import unsupported as batch_unsupported
-from sim.closed_loop import PeriodRecord
 from sim.errors import SimConfigError
 from sim.fault_tally import FaultTally
 from sim.loop import finish
@@ -86,53 +83,39 @@ def run_lockstep(specs: Sequence[TrialSpec]) -> list[TrialResult]:
     base = _plant(specs[0].sim.plant)  # this process's plant: its model is shared, its data is not used here
     loops = [start_loop(s, AdmittanceController(s.controller, _kinematics()), _no_operator, base.sibling(s.sim.plant))
              for s in specs]
-    first = loops[0]
-    t0_s, T = first.t0_s, first._period_s
+    t0_s = loops[0].t0_s
     if any(loop.t0_s != t0_s for loop in loops):  # one tare for all: the clocks agree
         raise SimConfigError("the lockstep's trials did not start at the same time")
     operators = StiffArmBatch([s.volunteer for s in specs], specs[0].task)
     P = np.array([loop.state.p_world_grip for loop in loops])
     V = np.array([loop.state.v_world_grip for loop in loops])
     logs = [TrajectoryLog() for _ in specs]
-    tallies = [FaultTally(T) for _ in specs]
+    tallies = [FaultTally(s.sim.plant.period_s) for s in specs]
     outcomes: list[Any] = [None] * len(specs)
+    records: list[Any] = [None] * len(specs)
     running = list(range(len(specs)))
-    readings: list[Any] = [None] * len(specs)
-    steps: list[Any] = [None] * len(specs)
-    k = 0
     while running:
-        t = t0_s + k * T  # every running loop's t_next_s
+        k, t = loops[running[0]].k, loops[running[0]].t_next_s  # every running loop's
         out = operators.step(t - t0_s, P, V)
         F, x_d = out.force_world_N, out.p_world_intended
         hand = _LET_GO if out.released else _HOLDING
-        for i in running:  # 2. sensor and controller
-            loop = loops[i]
-            state = loop.state
-            w, t_sample = loop.sensor.read(loop.plant.data, t)
-            loop._w_physical = w
-            readings[i] = (w, t_sample)
+        for i in running:  # 2. sensors and controllers
             tallies[i].before_period(k, t)
-            steps[i] = loop.controller.step(Measurement(t, w, t_sample, state.q_rad, state.qd_rad_s, True))
-        states = {}
+            records[i] = loops[i].control(hand)
         for i in running:  # 3. plants
-            command = steps[i].command
-            states[i] = loops[i].plant.advance(command.q_ref_rad, command.qd_ref_rad_s, F[i])
+            loops[i].actuate(records[i], F[i])
         still = []
         for i in running:  # 4. the log, the tally and the end
-            loop, step, (w, t_sample) = loops[i], steps[i], readings[i]
-            rec = PeriodRecord(k, t, loop.state, hand, w, t_sample, step)
-            logs[i].add(t, loop.state.p_world_grip, loop.state.v_world_grip, F[i], step.diag, x_d[i])
+            loop, rec = loops[i], records[i]
+            logs[i].add(t, rec.plant.p_world_grip, rec.plant.v_world_grip, F[i], rec.step.diag, x_d[i])
             tallies[i].after_period(rec)
-            new = loop.state = states[i]
-            loop.k = k + 1
-            P[i], V[i] = new.p_world_grip, new.v_world_grip
+            P[i], V[i] = loop.state.p_world_grip, loop.state.v_world_grip
             end, fault = loop.status(rec)
             if end:
                 outcomes[i] = finish(loop, rec, end, fault, (tallies[i],))
             else:
                 still.append(i)
         running = still
-        k += 1
     goal = np.asarray(specs[0].task.p_goal_world, float)
     return [TrialResult(outcome, log.result(t0_s), goal.copy(), tally.summary())
             for outcome, log, tally in zip(outcomes, logs, tallies)]

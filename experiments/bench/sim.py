@@ -1,6 +1,6 @@
 """`vaf bench sim`: simulation speed as a multiple of real time, campaign throughput, and where a period's time goes.
 
-Four measurements, the first three printed with their medians:
+Six measurements, the first three printed with their medians:
 1. closed loop on one core: whole known-goal trials in this process (operator, FT sensor, controller, plant),
    simulated seconds / wall seconds, after a warm-up that builds the cached simulation objects;
 2. MuJoCo only: the same scene stepped with mj_step (same substeps, servo holding the start pose);
@@ -13,9 +13,13 @@ Four measurements, the first three printed with their medians:
    and, with an empty cache, compiled, and building the kinematics, the plant and each technique's controller (its
    CasADi Functions). A worker builds the kinematics and the plant once (cached in sim.trial), a controller per
    trial; numba's cache (`cache=True`) keeps the compiled kernels across processes.
-Targets (issue #14): closed loop >= 100x real time (<= 40 µs per period), MuJoCo-only / closed loop <= 2,
-operator <= 5 µs per period, the controller's step <= 20 µs (its median and p99 are `vaf bench controller`'s; here
-its mean in the loop), the full campaign <= 40 s on 2 cores. Each is printed MET or MISSED.
+6. the stability sweep's stiff-arm trials: its first 16 points one after another (run_trial), then the same points
+   in one lockstep (sim/lockstep.py, as `vaf stability` runs them), and from the lockstep's rate the full sweep's
+   wall time on the workers (their scaling taken as perfect).
+Targets (issue #14): closed loop >= 100x real time (<= 40 µs per period; also for the sweep's trials in lockstep),
+MuJoCo-only / closed loop <= 2, operator <= 5 µs per period, the controller's step <= 20 µs (its median and p99 are
+`vaf bench controller`'s; here its mean in the loop), the full campaign <= 40 s and the full sweep <= 90 s on 2
+cores. Each is printed MET or MISSED.
 The last line is JSON with closed_loop_rtf, mujoco_only_rtf and campaign_trials_per_s; --out FILE also writes
 every measurement (each repetition, median, min, max) and the targets (met or not) to FILE as JSON.
 """
@@ -53,6 +57,9 @@ TARGET_MUJOCO_RATIO = 2.0  # MuJoCo-only RTF / closed-loop RTF
 TARGET_OPERATOR_US = 5.0  # per period
 TARGET_CONTROLLER_US = 20.0  # per period
 TARGET_ENV_STEPS_PER_S = 3000.0  # Gymnasium env, action_every=5, one core
+TARGET_FULL_SWEEP_S = 90.0  # `vaf stability --method sim`, 1452 points of 20 s, 2 cores
+SWEEP_BENCH_POINTS = 16  # one lockstep batch of the sweep (experiments.stability.sweep.LOCKSTEP_TRIALS)
+SWEEP_BENCH_S = 10.0  # each point's duration here (the full sweep's is 20 s)
 ENV_STEPS = 2000  # timed env steps (episodes restart as they end)
 STAGE_TECHNIQUES = ("VAF", "IAF-L")  # the stage table's techniques, on the default engine (compiled), with targets
 # the stage table's columns: (label, technique, ControllerConfig.engine); the reference code shows its stages
@@ -93,6 +100,20 @@ class WarmUp(NamedTuple):
     controller_build_s: dict[str, float]  # per STAGE_TECHNIQUES technique (its CasADi Functions)
 
 
+class SweepSpeed(NamedTuple):
+    """The stability sweep's stiff-arm trials: SWEEP_BENCH_POINTS points one after another (run_trial), then the same
+    points in one lockstep (sim/lockstep.py, as the sweep runs them); and the full sweep's simulated time."""
+
+    per_trial: Rtf
+    lockstep: Rtf
+    full_sweep_sim_s: float  # every point of the full sweep, its tare included [s]
+
+    def full_sweep_s_estimated(self, workers: int) -> float:
+        """The full sweep's wall time on `workers` cores at the lockstep's rate, the cores scaling perfectly (they
+        do not quite: two workers on this machine's two cores each run ~20 % slower than one alone)."""
+        return self.full_sweep_sim_s / (self.lockstep.wall * workers)
+
+
 class Spread(NamedTuple):
     """Median, min and max of some repetitions (the unit is the owner's)."""
 
@@ -120,6 +141,7 @@ class SimBench:
     stages: tuple[StageTable, ...] = ()  # one per STAGE_COLUMNS
     env_steps_per_s: float = float("nan")  # vaf/ManualGuidance-v0, action_every=5, a constant IAF-L action
     warm_up: WarmUp | None = None
+    sweep: SweepSpeed | None = None
 
     @property
     def full_campaign_s_estimated(self) -> float:
@@ -142,6 +164,10 @@ class SimBench:
             "full_campaign_s_estimated": Target(self.full_campaign_s_estimated, "<=", TARGET_FULL_CAMPAIGN_S),
             "gym_env_steps_per_s": Target(self.env_steps_per_s, ">=", TARGET_ENV_STEPS_PER_S),
         }
+        if self.sweep is not None:
+            out["sweep_trial_lockstep_rtf"] = Target(self.sweep.lockstep.wall, ">=", TARGET_CLOSED_LOOP_RTF)
+            out["full_sweep_s_estimated"] = Target(self.sweep.full_sweep_s_estimated(self.workers), "<=",
+                                                   TARGET_FULL_SWEEP_S)
         for table, (_, technique, engine) in zip(self.stages, STAGE_COLUMNS):
             if engine != "compiled":
                 continue
@@ -194,6 +220,19 @@ class SimBench:
              f"<= {TARGET_FULL_CAMPAIGN_S:g}"),
             ("Gymnasium env, action_every 5, 1 core [steps/s]",
              Spread(self.env_steps_per_s, self.env_steps_per_s, self.env_steps_per_s), f">= {TARGET_ENV_STEPS_PER_S:g}"),
+        ] + self.sweep_rows()
+
+    def sweep_rows(self) -> list[tuple[str, Spread, str]]:
+        w = self.sweep
+        if w is None:
+            return []
+        full_s = w.full_sweep_s_estimated(self.workers)
+        one = lambda x: Spread(x, x, x)  # noqa: E731 - one value
+        return [
+            (f"sweep trials, {SWEEP_BENCH_POINTS} one by one, 1 core [x real time]", one(w.per_trial.wall), ""),
+            (f"sweep trials, {SWEEP_BENCH_POINTS} in lockstep, 1 core [x real time]", one(w.lockstep.wall),
+             f">= {TARGET_CLOSED_LOOP_RTF:g}"),
+            (f"-> full sweep, {self.workers} worker(s) [s, estimated]", one(full_s), f"<= {TARGET_FULL_SWEEP_S:g}"),
         ]
 
     def summary(self) -> dict[str, float]:
@@ -225,6 +264,10 @@ class SimBench:
             "stage_timer_overhead_us_per_call": self.stages[0].timer_overhead_us_per_call if self.stages else None,
             "gym_env": {"action_every": 5, "steps": ENV_STEPS, "steps_per_s": self.env_steps_per_s},
             "warm_up": None if self.warm_up is None else self.warm_up._asdict(),
+            "sweep": None if self.sweep is None else {
+                "points": SWEEP_BENCH_POINTS, "point_s": SWEEP_BENCH_S, "per_trial": self.sweep.per_trial._asdict(),
+                "lockstep": self.sweep.lockstep._asdict(), "full_sweep_sim_s": self.sweep.full_sweep_sim_s,
+                "full_sweep_s_estimated": self.sweep.full_sweep_s_estimated(self.workers)},
             "targets": targets_json(self.targets),
         }
 
@@ -269,6 +312,36 @@ def mujoco_only_rtf(cfg: CampaignConfig, repeats: int = 3) -> list[Rtf]:
     return out
 
 
+def sweep_speed() -> SweepSpeed:
+    """SweepSpeed: the full sweep's first SWEEP_BENCH_POINTS points (delay 3 periods), SWEEP_BENCH_S each, one by one
+    and in lockstep, after a short warm-up of both."""
+    from experiments.stability import sweep
+    from sim.lockstep import run_lockstep
+    from sim.trial import run_trial
+
+    full = sweep.StabilityConfig()
+    cfg = dataclasses.replace(full, duration_s=SWEEP_BENCH_S)
+    points = sweep.jobs(cfg)[:SWEEP_BENCH_POINTS]
+
+    def specs(c: sweep.StabilityConfig) -> list[Any]:
+        return [sweep.stiff_arm_spec(c, sweep.constant_controller(j.m_kg, j.d_Ns_per_m), c.p_start_world_m,
+                                     j.delay_periods, j.arm_stiffness_N_per_m) for j in points]
+
+    warm = specs(dataclasses.replace(full, duration_s=7.0))[:2]
+    run_trial(warm[0])
+    run_lockstep(warm)
+    todo = specs(cfg)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    one = [run_trial(s) for s in todo]
+    sim_s = sum(r.outcome.t_end_s for r in one) + len(one) * todo[0].sim.tare_s
+    per_trial = _rtf(sim_s, wall0, cpu0)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    run_lockstep(todo)
+    lockstep = _rtf(sim_s, wall0, cpu0)
+    # counted as closed_loop_rtf counts: the trial and its tare (the hands-off check's time is in the wall time only)
+    return SweepSpeed(per_trial, lockstep, len(sweep.jobs(full)) * (full.duration_s + todo[0].sim.tare_s))
+
+
 def campaign_trials_per_s(cfg: CampaignConfig, workers: int) -> tuple[int, float]:
     """(trials, trials per second) of a campaign with `cfg`'s counts, into a temporary folder."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -285,7 +358,7 @@ def measure(trials: int = 4, campaign_volunteers: int = 2, workers: int | None =
     small = cfg.with_experiment(volunteers=campaign_volunteers, reps=1)
     n, tps = campaign_trials_per_s(small, workers)
     return SimBench(trials, campaign_volunteers, workers, tuple(loop), tuple(bare), n, tps, cfg.experiment.n_trials,
-                    stage_tables(cfg), env_steps_per_s(), warm_up())
+                    stage_tables(cfg), env_steps_per_s(), warm_up(), sweep_speed())
 
 
 def warm_up() -> WarmUp:
