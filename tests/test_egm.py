@@ -379,6 +379,16 @@ class ScriptedRobot:
 
 def test_after_a_hiccup_only_the_newest_message_is_answered_with_a_sample_of_its_own_time(kinematics):
     r = ScriptedRobot(kinematics)
+    # the hiccup: after its first answer the guide stalls until the backlog below is queued (without the stall, a
+    # loaded machine can let it read message 2 before 3..6 are sent)
+    backlog_queued, send = threading.Event(), r.guide.egm.send_to_robot
+
+    def send_then_stall(*args, **kwargs):
+        sent = send(*args, **kwargs)
+        backlog_queued.wait(5.0)
+        return sent
+
+    r.guide.egm.send_to_robot = send_then_stall
     for i in range(30):
         r.ft_sample(i, 0.004 * i)  # hands-off samples up to t = 0.116 s
     r.send(robot_message(1, 0.12))  # the first message starts the session
@@ -388,6 +398,7 @@ def test_after_a_hiccup_only_the_newest_message_is_answered_with_a_sample_of_its
         r.ft_sample(i, 0.004 * i)
     for seq in range(2, 7):
         r.send(robot_message(seq, 0.12 + 0.004 * (seq - 1)))
+    backlog_queued.set()
     assert r.answer().RAPIDtoRobot.dnum[0] == 6.0  # the present, not the past
     time.sleep(0.6)  # idle: the session ends
     report = r.finish()
