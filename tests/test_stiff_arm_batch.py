@@ -94,7 +94,8 @@ def test_random_volunteers_tasks_and_plants(k, axis, amplitude, freq, m, d) -> N
     stiff = [_quiet(v, cocontraction_stiffness_N_per_m=ki) for v, ki in zip(vols, k)]
     plants = [(m * (1 + i), d / (1 + i)) for i in range(len(k))]
     starts = [(0.5 + 0.01 * i, -0.02 * i, 0.45) for i in range(len(k))]
-    _compare(stiff, _task(axis=axis, amplitude=amplitude, freq=freq, time_limit=0.6), plants, 200, starts)
+    task = _task(axis=axis, amplitude=amplitude, freq=freq, time_limit=0.6, keepout_radius_m=0.0)  # any stroke
+    _compare(stiff, task, plants, 200, starts)
 
 
 def test_what_it_cannot_step_is_refused_by_name() -> None:
