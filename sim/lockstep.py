@@ -109,11 +109,11 @@ def run_lockstep(specs: Sequence[TrialSpec]) -> list[TrialResult]:
             loop, rec = loops[i], records[i]
             logs[i].add(t, rec.plant.p_world_grip, rec.plant.v_world_grip, F[i], rec.step.diag, x_d[i])
             tallies[i].after_period(rec)
-            P[i], V[i] = loop.state.p_world_grip, loop.state.v_world_grip
             end, fault = loop.status(rec)
             if end:
                 outcomes[i] = finish(loop, rec, end, fault, (tallies[i],))
-            else:
+            else:  # the operators see the states of the trials that go on (an ended one's may be non-finite)
+                P[i], V[i] = loop.state.p_world_grip, loop.state.v_world_grip
                 still.append(i)
         running = still
     goal = np.asarray(specs[0].task.p_goal_world, float)

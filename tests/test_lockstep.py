@@ -119,3 +119,24 @@ def test_batches_group_by_key_in_job_order_and_refuse_a_bad_size() -> None:
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ExperimentConfigError, match="batch size"):
             Batching(simulate_points, lockstep_key, bad).chunks(jobs)
+
+
+def test_a_trial_whose_physics_diverge_leaves_and_the_others_go_on(monkeypatch) -> None:
+    """One plant's state goes non-finite mid-trial (its delay marks it): that trial ends as the loop fault
+    nonfinite_state, as in run_trial, and the operators of the others never see its NaN state."""
+    advance = Plant.advance
+
+    def diverging(self, q_ref, qd_ref, f):
+        state = advance(self, q_ref, qd_ref, f)
+        if self.cfg.delay_periods == 7 and self.data.time > 1.5:
+            self.data.qpos[0] = np.nan
+            return self.state()
+        return state
+
+    monkeypatch.setattr(Plant, "advance", diverging)
+    specs = [stiff_arm_spec(CFG, constant_controller(10.0, 100.0), CFG.p_start_world_m, n, 4000.0) for n in (3, 7, 6)]
+    ref = [run_trial(s) for s in specs]
+    assert (ref[1].outcome.end, ref[1].outcome.fault) == ("fault", "nonfinite_state")
+    assert ref[0].outcome.end == ref[2].outcome.end == "timeout"
+    for a, b in zip(ref, run_lockstep(specs)):
+        _same(a, b)
