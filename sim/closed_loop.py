@@ -8,11 +8,13 @@ one period in this order:
   3. a fault injector, if any, corrupts what the controller receives (sim/fault_injection.py);
   4. the controller turns the measurement into joint references;
   5. the plant queues them (servo dead time), applies the hand force and steps the physics.
+`control` runs steps 2-4 and `actuate` step 5: the halves a lockstep of trials calls phase by phase
+(sim/lockstep.py, its operators stepped as one batch).
 `status` judges the period that just ran (fault, release, timeout); `hands_off_check` runs the periods
 after a trial with the operator's hand off and the handle's enabling switch released.
 
-`sim.loop.run_loop` (trials, with hooks), the Gymnasium environment and the interactive session are thin
-layers over this class; none of them repeats the period.
+`sim.loop.run_loop` (trials, with hooks), the lockstep, the Gymnasium environment and the interactive session
+are thin layers over this class; none of them repeats the period.
 
 A trial ends as a fault when the physics diverged, a joint hit its stop, the physical sensor reading is
 beyond the sensor's range or not finite (one rule: `not |F_i| <= range`, so NaN and inf alike), or the
