@@ -13,9 +13,9 @@ Six measurements, the first three printed with their medians:
    and, with an empty cache, compiled, and building the kinematics, the plant and each technique's controller (its
    CasADi Functions). A worker builds the kinematics and the plant once (cached in sim.trial), a controller per
    trial; numba's cache (`cache=True`) keeps the compiled kernels across processes.
-6. the stability sweep's stiff-arm trials: its first 16 points one after another (run_trial), then the same points
-   in one lockstep (sim/lockstep.py, as `vaf stability` runs them), and from the lockstep's rate the full sweep's
-   wall time on the workers (their scaling taken as perfect).
+6. the stability sweep's stiff-arm trials: its first 16 points (one lockstep batch) one after another
+   (run_trial), then the same points in one lockstep (sim/lockstep.py, as `vaf stability` runs them), and from the
+   lockstep's rate the full sweep's wall time on the workers (their scaling taken as perfect).
 Targets (issue #14): closed loop >= 100x real time (<= 40 µs per period; also for the sweep's trials in lockstep),
 MuJoCo-only / closed loop <= 2, operator <= 5 µs per period, the controller's step <= 20 µs (its median and p99 are
 `vaf bench controller`'s; here its mean in the loop), the full campaign <= 40 s and the full sweep <= 90 s on 2
@@ -50,6 +50,7 @@ from experiments.sweeps.executors import MAX_WORKERS, default_workers
 from experiments.known_goal.campaign import TrialJob, run_campaign, trial_spec
 from experiments.known_goal.config import CampaignConfig
 from experiments.known_goal.trials import trial_list
+from experiments.stability.sweep import LOCKSTEP_TRIALS
 
 TARGET_CLOSED_LOOP_RTF = 100.0  # <= 40 µs per 4 ms period, all included
 TARGET_FULL_CAMPAIGN_S = 40.0  # 200 trials on 2 cores
@@ -58,7 +59,7 @@ TARGET_OPERATOR_US = 5.0  # per period
 TARGET_CONTROLLER_US = 20.0  # per period
 TARGET_ENV_STEPS_PER_S = 3000.0  # Gymnasium env, action_every=5, one core
 TARGET_FULL_SWEEP_S = 90.0  # `vaf stability --method sim`, 1452 points of 20 s, 2 cores
-SWEEP_BENCH_POINTS = 16  # one lockstep batch of the sweep (experiments.stability.sweep.LOCKSTEP_TRIALS)
+SWEEP_BENCH_POINTS = LOCKSTEP_TRIALS  # one lockstep batch of the sweep
 SWEEP_BENCH_S = 10.0  # each point's duration here (the full sweep's is 20 s)
 ENV_STEPS = 2000  # timed env steps (episodes restart as they end)
 STAGE_TECHNIQUES = ("VAF", "IAF-L")  # the stage table's techniques, on the default engine (compiled), with targets
@@ -110,7 +111,7 @@ class SweepSpeed(NamedTuple):
 
     def full_sweep_s_estimated(self, workers: int) -> float:
         """The full sweep's wall time on `workers` cores at the lockstep's rate, the cores scaling perfectly (they
-        do not quite: two workers on this machine's two cores each run ~20 % slower than one alone)."""
+        do not quite: two workers on this machine's two cores each ran 5-20 % slower than one alone)."""
         return self.full_sweep_sim_s / (self.lockstep.wall * workers)
 
 
