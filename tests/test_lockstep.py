@@ -140,3 +140,14 @@ def test_a_trial_whose_physics_diverge_leaves_and_the_others_go_on(monkeypatch) 
     assert ref[0].outcome.end == ref[2].outcome.end == "timeout"
     for a, b in zip(ref, run_lockstep(specs)):
         _same(a, b)
+
+
+def test_the_law_sweeps_batches_give_its_simulate_points_rows() -> None:
+    from experiments.stability import law_sweep as ls
+
+    cfg = ls.LawSweepConfig(duration_s=7.0)
+    jobs = tuple(ls.LawJob(law, floor, 3, k, cfg) for law, floor, k in
+                 ((ls.REFERENCE, 50.0, 8000.0), ("VAF", 30.0, 4000.0), ("VAF", 100.0, 1000.0)))
+    batched, alone = ls.simulate_points(jobs), tuple(ls.simulate_point(j) for j in jobs)
+    for a, b in zip(batched, alone):  # field by field: NaN (an unused law statistic) equals NaN
+        assert all(x == y or (x != x and y != y) for x, y in zip(a, b)), (a, b)

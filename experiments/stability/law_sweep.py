@@ -256,6 +256,32 @@ def simulate_point(job: LawJob) -> LawRow:
     log_path = str(Path(job.logs_dir) / log_name(job)) if job.logs_dir else ""
     trial = sweep.stiff_arm_trial(cfg.stability(), law_controller(job.law, job.floor_Ns_per_m, cfg.stages),
                                   cfg.goal_world_m, job.delay_periods, job.arm_stiffness_N_per_m, log_path, meta)
+    return _row(job, trial)
+
+
+def lockstep_key(job: LawJob) -> Any:
+    """What the points of one lockstep share (sweep.lockstep_key): the sweep and the plant delay."""
+    return (job.config, job.delay_periods, job.logs_dir)
+
+
+def simulate_points(batch: tuple[LawJob, ...]) -> tuple[LawRow, ...]:
+    """The points of one `lockstep_key` stepped together where sim.lockstep can (sweep.simulate_points), else one
+    after another; the rows are `simulate_point`'s either way."""
+    from sim.lockstep import run_lockstep, unsupported
+
+    cfg = batch[0].config
+    stability = cfg.stability()
+    specs = [sweep.stiff_arm_spec(stability, law_controller(j.law, j.floor_Ns_per_m, cfg.stages), cfg.goal_world_m,
+                                  j.delay_periods, j.arm_stiffness_N_per_m) for j in batch]
+    if len(batch) == 1 or batch[0].logs_dir or unsupported(specs):
+        return tuple(simulate_point(job) for job in batch)
+    results = run_lockstep(specs)
+    return tuple(_row(job, sweep.classify(stability, spec, res)) for job, spec, res in zip(batch, specs, results))
+
+
+def _row(job: LawJob, trial: sweep.StiffArmTrial) -> LawRow:
+    """A point's row from its classified trial: the verdict, what the law did with d and m after settling, faults."""
+    cfg = job.config
     d, m = trial.log.d_xy[trial.window], trial.log.m_xy[trial.window]
     if d.size:
         span = D_MAX_NS_PER_M - job.floor_Ns_per_m
@@ -681,7 +707,7 @@ def run(cfg: LawSweepConfig, out_dir: Path, workers: int = 1, backend: str = "lo
     import tomli_w
 
     from controller.config import to_dict
-    from experiments.sweeps.executors import run_sweep
+    from experiments.sweeps.executors import Batching, run_sweep
 
     todo = jobs(cfg)
     if save_logs:
@@ -690,6 +716,7 @@ def run(cfg: LawSweepConfig, out_dir: Path, workers: int = 1, backend: str = "lo
         (out_dir / LOGS_DIR).mkdir(parents=True, exist_ok=True)
         todo = tuple(job._replace(logs_dir=str(out_dir / LOGS_DIR)) for job in todo)
     result = run_sweep(todo, simulate_point, LawRow, out_dir / CSV_FILE, tomli_w.dumps(to_dict(cfg)), workers,
-                       backend, address, progress=progress)
+                       backend, address, progress=progress,
+                       batch=Batching(simulate_points, lockstep_key, sweep.LOCKSTEP_TRIALS))
     return result, write_outputs(cfg, result.rows, out_dir)
 
