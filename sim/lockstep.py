@@ -20,7 +20,6 @@ tare or sensor settings that differ between the trials.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from typing import Any, NamedTuple
 
@@ -59,8 +58,7 @@ def unsupported(specs: Sequence[TrialSpec]) -> str:
         return "fault injection"
     for name in ("task", "sim.limits", "sim.tare_s", "sim.ft_sensor", "sim.plant.physics_dt_s",
                  "sim.plant.period_s", "controller.period_s"):
-        get = functools.partial(_attr, name=name)
-        if any(get(s) != get(first) for s in specs):
+        if any(_attr(s, name) != _attr(first, name) for s in specs):
             return f"the trials' {name} differ"
     return batch_unsupported([s.volunteer for s in specs], first.task)
 
@@ -91,16 +89,17 @@ def run_lockstep(specs: Sequence[TrialSpec]) -> list[TrialResult]:
     V = np.array([loop.state.v_world_grip for loop in loops])
     logs = [TrajectoryLog() for _ in specs]
     tallies = [FaultTally(s.sim.plant.period_s) for s in specs]
+    for tally in tallies:
+        tally.before_period(0, t0_s)  # all a tally's before_period does: note when the trial began
     outcomes: list[Any] = [None] * len(specs)
     records: list[Any] = [None] * len(specs)
     running = list(range(len(specs)))
     while running:
-        k, t = loops[running[0]].k, loops[running[0]].t_next_s  # every running loop's
+        t = loops[running[0]].t_next_s  # every running loop's
         out = operators.step(t - t0_s, P, V)
         F, x_d = out.force_world_N, out.p_world_intended
         hand = _LET_GO if out.released else _HOLDING
         for i in running:  # 2. sensors and controllers
-            tallies[i].before_period(k, t)
             records[i] = loops[i].control(hand)
         for i in running:  # 3. plants
             loops[i].actuate(records[i], F[i])

@@ -259,13 +259,8 @@ def simulate_point(job: LawJob) -> LawRow:
     return _row(job, trial)
 
 
-def lockstep_key(job: LawJob) -> Any:
-    """What the points of one lockstep share (sweep.lockstep_key): the sweep and the plant delay."""
-    return (job.config, job.delay_periods, job.logs_dir)
-
-
 def simulate_points(batch: tuple[LawJob, ...]) -> tuple[LawRow, ...]:
-    """The points of one `lockstep_key` stepped together where sim.lockstep can (sweep.simulate_points), else one
+    """The points of one `sweep.lockstep_key` stepped together where sim.lockstep can (sweep.simulate_points), else one
     after another; the rows are `simulate_point`'s either way."""
     from sim.lockstep import run_lockstep, unsupported
 
@@ -717,6 +712,6 @@ def run(cfg: LawSweepConfig, out_dir: Path, workers: int = 1, backend: str = "lo
         todo = tuple(job._replace(logs_dir=str(out_dir / LOGS_DIR)) for job in todo)
     result = run_sweep(todo, simulate_point, LawRow, out_dir / CSV_FILE, tomli_w.dumps(to_dict(cfg)), workers,
                        backend, address, progress=progress,
-                       batch=Batching(simulate_points, lockstep_key, sweep.LOCKSTEP_TRIALS))
+                       batch=Batching(simulate_points, sweep.lockstep_key, sweep.LOCKSTEP_TRIALS))
     return result, write_outputs(cfg, result.rows, out_dir)
 

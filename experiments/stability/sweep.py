@@ -295,8 +295,9 @@ def simulate_point(job: StabilityJob) -> StabilityRow:
 LOCKSTEP_TRIALS = 16  # points stepped together (sim/lockstep.py): their MjData stay in a core's L2 cache
 
 
-def lockstep_key(job: StabilityJob) -> Hashable:
-    """What the points of one lockstep share: the sweep (task, seed, volunteer) and the plant delay."""
+def lockstep_key(job: Any) -> Hashable:
+    """What the points of one lockstep share: the sweep (task, seed, volunteer) and the plant delay (a StabilityJob's,
+    or any job with their `config`, `delay_periods` and `logs_dir`: the law sweep's)."""
     return (job.config, job.delay_periods, job.logs_dir)
 
 
