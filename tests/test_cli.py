@@ -111,3 +111,19 @@ def test_a_real_process_exits_2_without_traceback():
                           env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr == "vaf campaign: error: argument --workers: 100 is out of range; valid: 1 to 64 (see vaf campaign --help)\n"
+
+
+def test_a_command_builds_only_its_own_parser_and_parses_as_the_whole_one():
+    """`vaf campaign ...` imports the campaign's module only (not the env's scipy.signal, nor rerun), with the same
+    arguments."""
+    from experiments import cli
+
+    argv = ["campaign", "--quick", "--workers", "1"]
+    assert vars(cli.build_parser("campaign").parse_args(argv)) == vars(cli.build_parser().parse_args(argv))
+    code = ("import sys; from experiments import cli; cli.build_parser('campaign').parse_args(['campaign', '--quick']); "
+            "print(' '.join(m for m in ('sim.gym_env', 'scipy.signal', 'rerun', 'experiments.cli.record') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == ""
+    with pytest.raises(SystemExit):  # an unknown name still gets the whole parser, and its error
+        cli.build_parser("campain").parse_args(["campain"])

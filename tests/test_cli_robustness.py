@@ -420,7 +420,7 @@ def test_an_interrupted_command_says_resume_only_where_finished_trials_are_kept(
     build = cli.build_parser
     for command, resumable in (("campaign", True), ("record", False)):
         args = build().parse_args([command] if command != "record" else [command, "--technique", "VAF", "--out", "x.rrd"])
-        monkeypatch.setattr(cli, "build_parser", lambda a=args: _Fixed(a))
+        monkeypatch.setattr(cli, "build_parser", lambda command=None, a=args: _Fixed(a))
         args.run = interrupted
         assert cli.main([]) == cli.EXIT_INTERRUPTED
         err = capsys.readouterr().err

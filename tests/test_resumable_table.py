@@ -85,6 +85,25 @@ def test_appended_rows_are_durable_and_read_back_exactly(tmp_path, monkeypatch):
     assert back == [same_nan(r) for r in written]
 
 
+def test_extended_rows_are_one_fsynced_write_read_back_as_appended_ones(tmp_path, monkeypatch):
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    one_by_one, together = table(tmp_path / "a.csv"), table(tmp_path / "b.csv")
+    for row in rows(1, 2, 3, 4):
+        one_by_one.append(row)
+    together.extend(rows(1, 2))  # a new file: the header comes with the first write
+    together.extend([])  # nothing: no write
+    together.extend(rows(3, 4))
+    assert len(synced) == 4 + 2
+    one_by_one.close()
+    together.close()
+    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "a.csv").read_bytes()
+    with pytest.raises(ResultsFormatError, match="line break"):  # a bad row: none of the batch is written
+        together.extend([rows(5)[0], Row(6, 0.0, True, "two\nlines")])
+    assert table(tmp_path / "b.csv").read() == rows(1, 2, 3, 4)
+
+
 def test_recover_leaves_out_rows_of_keys_not_planned(tmp_path):
     t = table(tmp_path / "t.csv")
     t.rewrite(rows(1, 2, 3, 4))

@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from experiments.known_goal.claims import (BELOW_1, CLAIMS, RATIO_TOL, RULES, TIME_RATIOS, ErrorBelowIafL, ErrorLevel,
                                            FeatureIntervals, Interval, Results, Status, TimeRatio, Verdict,
-                                           _iqr_rows, _padded, inconclusive_text)
+                                           _iqr_rows, _padded, _variance_share, _variance_shares,
+                                           inconclusive_text)
 from experiments.known_goal.config import CampaignConfig
 from experiments.known_goal.metrics import PROFILE_POINTS
 from experiments.known_goal.summary import (DampingShape, damping_profiles, damping_shape, damping_shape_intervals,
@@ -317,6 +318,28 @@ def test_the_row_wise_interquartile_range_is_numpys_on_each_rows_finite_values(r
     padded = _padded(rows)
     expected = [np.percentile(r, 75) - np.percentile(r, 25) for r in rows]
     assert _iqr_rows(padded) == pytest.approx(expected, abs=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(st.floats(-50.0, 50.0), min_size=1, max_size=6), min_size=2, max_size=6),
+       st.integers(0, 2**32 - 1))
+def test_the_resampled_variance_shares_are_each_resamples_own(groups, seed):
+    idx = np.random.default_rng(seed).integers(0, len(groups), size=(40, len(groups)))
+    expected = np.array([_variance_share([groups[i] for i in row]) for row in idx])
+    got = _variance_shares(groups, idx)
+    finite = np.isfinite(expected) & (np.abs(expected) < 1e6)  # (a var of ~1e-30 from rounding makes huge shares)
+    assert got[finite] == pytest.approx(expected[finite], rel=1e-9, abs=1e-12)
+    assert np.all(np.isnan(got[np.isnan(expected)]))
+
+
+def test_the_variance_share_is_one_when_only_the_volunteer_varies_and_zero_when_only_repetitions_do():
+    between_only = [[1.0, 1.0], [3.0, 3.0, 3.0], [6.0, 6.0]]
+    within_only = [[1.0, 3.0], [0.0, 2.0, 4.0], [2.0]]
+    idx = np.array([[0, 1, 2], [2, 1, 1], [0, 0, 0]])  # the last picks one group thrice: no variance between
+    assert _variance_shares(between_only, idx)[:2] == pytest.approx([1.0, 1.0], abs=1e-12)
+    assert _variance_shares(within_only, idx[:1]) == pytest.approx([0.0], abs=1e-12)
+    assert np.isnan(_variance_shares(between_only, idx)[2])  # one value repeated: no variance at all
+    assert np.isnan(_variance_shares([[1.0], [2.0]], np.array([[0, 1]])))[0]  # no repetitions
 
 
 def _thesis_like_profile(settle: float) -> np.ndarray:

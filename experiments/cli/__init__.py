@@ -73,11 +73,14 @@ def installed_version() -> str:
         return "unknown"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; with `command` (one of COMMANDS) only that command's, so that the other commands'
+    modules are not imported (some take a second or more: gymnasium and scipy.signal, rerun)."""
     parser = _Parser(prog="vaf", description="Testbed for hand-guided robots: goal-driven variable admittance on an ABB IRB140.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {installed_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    for name, module_name in COMMANDS:
+    commands = [c for c in COMMANDS if c[0] == command] or COMMANDS
+    for name, module_name in commands:
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
@@ -97,7 +100,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from controller.errors import ConfigError
     from sim.errors import SimConfigError
 
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    named = next((a for a in argv if not a.startswith("-")), None)  # the command (the top level's flags take no value)
+    args = build_parser(named).parse_args(argv)
     try:
         return int(args.run(args))
     except (ExperimentError, ConfigError, SimConfigError) as exc:  # bad input, wherever it was found

@@ -204,8 +204,7 @@ class CampaignTables(NamedTuple):
 
     def append(self, out: TrialOutput) -> None:
         """A finished trial: its series first, then the row that marks it complete."""
-        for row in out.series.rows():
-            self.series.append(row)
+        self.series.extend(out.series.rows())
         self.trials.append(out.row)
 
     def rewrite(self, outputs: Sequence[TrialOutput]) -> None:

@@ -442,8 +442,24 @@ def between_volunteer_share(rows: Sequence[TrialRow], technique: str, field: str
     groups = list(_trials_by_volunteer(rows, technique, field).values())
     if len(groups) < 2:
         return math.nan, (math.nan, math.nan)
-    boot = paired_stats.resample_units(len(groups), lambda idx: _variance_share([groups[i] for i in idx]))
+    boot = _variance_shares(groups, paired_stats.resample_indices(len(groups)))
     return _variance_share(groups), paired_stats.percentile_interval(boot)
+
+
+def _variance_shares(groups: Sequence[Sequence[float]], idx: np.ndarray) -> np.ndarray:
+    """`_variance_share` of the groups each row of idx picks ((resamples, picks) indices), all rows at once: the same
+    two-pass sums over the pooled values (a resample's groups padded with nan and left out), so equal to it to
+    rounding; nan where it is nan."""
+    padded = _padded(groups)[idx]  # (resamples, picks, longest)
+    n = np.sum(np.isfinite(padded), axis=2)  # each picked group's size
+    n_all = n.sum(axis=1)
+    mean = np.nansum(padded, axis=(1, 2)) / n_all
+    var = np.nansum((padded - mean[:, None, None]) ** 2, axis=(1, 2)) / n_all
+    group_mean = np.nanmean(padded, axis=2)
+    between = np.sum(n * (group_mean - mean[:, None]) ** 2, axis=1) / n_all
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = between / var
+    return np.where((n_all > idx.shape[1]) & (var != 0.0) & (idx.shape[1] >= 2), share, np.nan)
 
 
 def _iqr(values: np.ndarray) -> float:

@@ -1,8 +1,9 @@
 """The resumable keyed results table, and the results folder's config.toml, for every sweep and the campaign.
 
 A sweep keeps its results in a folder: config.toml (what determines the results) and one or more CSV tables.
-Each finished row is appended at once (`ResumableTable.append`: one write, flushed and fsynced), so after a
-crash a table holds whole rows plus at most one partial last line. A rerun checks that the folder holds the same
+Each finished row is appended at once (`ResumableTable.append`: one write, flushed and fsynced; a trial's
+companion rows in one write, `extend`), so after a crash a table holds whole rows plus at most one partial last
+line. A rerun checks that the folder holds the same
 configuration (`ResultsFolder.prepare`), reads back the whole rows of the keys it plans (`recover`), rewrites
 the table with them (`rewrite`, atomic: a temporary file, fsynced, then renamed over it) and runs only the
 missing keys; at the end the table is rewritten in job order, so it does not depend on worker counts or
@@ -100,15 +101,24 @@ class ResumableTable(Generic[R]):
         """Add a row at the end: one write (with the header, if the file is new), flushed and fsynced.
 
         On a file that was there, call `rewrite` with its recovered rows first (it drops a partial last line)."""
-        columns = tuple(self.format.columns(row))
-        line = csv_line(self.format.cells(row))
-        if line.count("\n") != 1 or "\r" in line:  # a row is one line (a reader would cut it at a partial one)
-            raise ResultsFormatError(f"{self.path.name}: a cell of {line!r} holds a line break")
-        if self._file is None:
-            line = self._open(columns) + line
-        if columns != self.header:
-            raise ResultsFormatError(f"{self.path}: its columns differ from this run's ({columns})")
-        self._file.write(line)
+        self.extend((row,))
+
+    def extend(self, rows: Sequence[R]) -> None:
+        """Add rows at the end, as `append` does but in one write and one fsync for all of them (a trial's companion
+        rows: a crash leaves whole rows and at most one partial last line, as after single appends)."""
+        if not rows:
+            return
+        lines = []
+        for row in rows:
+            line = csv_line(self.format.cells(row))
+            if line.count("\n") != 1 or "\r" in line:  # a row is one line (a reader would cut it at a partial one)
+                raise ResultsFormatError(f"{self.path.name}: a cell of {line!r} holds a line break")
+            lines.append(line)
+        columns = {tuple(self.format.columns(row)) for row in rows}
+        head = self._open(next(iter(columns))) if self._file is None and len(columns) == 1 else ""
+        if columns != {self.header}:
+            raise ResultsFormatError(f"{self.path}: its columns differ from this run's ({', '.join(map(str, columns))})")
+        self._file.write(head + "".join(lines))
         self._file.flush()
         os.fsync(self._file.fileno())
 
