@@ -22,7 +22,8 @@ pytestmark = pytest.mark.usefixtures("in_tmp")  # tests/conftest.py
 # (argv with the command's smallest settings, module, the function that measures: wrapped to see its result)
 COMMANDS = {
     "bench controller": (["bench", "controller", "--periods", "100"], bench_controller, "measure"),
-    "bench sim": (["bench", "sim", "--trials", "1", "--campaign-volunteers", "1", "--workers", "1"], sim, "measure"),
+    "bench sim": (["bench", "sim", "--trials", "1", "--campaign-volunteers", "1", "--campaign-reps", "1", "--workers", "1"],
+                  sim, "measure"),
     "bench qp": (["bench", "qp", "--calls", "20", "--states", "4", "--iter-sample", "2", "--solvers", "daqp,nlp-sqp"],
                  qp, "record"),
     "bench axis-fidelity": (["bench", "axis-fidelity", "--states", "1", "--solvers", "nlp-sqp"], axis_fidelity, "run"),
@@ -86,17 +87,20 @@ def test_bench_controller_out(run_cli, monkeypatch, tmp_path):
 def test_bench_sim_out(run_cli, monkeypatch, tmp_path):
     report, seen, stdout = run_with_out(run_cli, monkeypatch, tmp_path, "bench sim")
     (result,) = seen
-    assert report["parameters"] == {"trials": 1, "campaign_volunteers": 1, "workers": 1}
+    assert report["parameters"] == {"trials": 1, "campaign_volunteers": 1, "campaign_reps": 1, "workers": 1}
     r = report["results"]
     assert r["closed_loop"]["wall_rtf"] == [x.wall for x in result.closed_loop]
     assert r["closed_loop"]["cpu_median_rtf"] == result.spread("closed_loop", "cpu").median
     assert len(r["mujoco_only"]["wall_rtf"]) == r["mujoco_only"]["repeats"] == 3
     assert r["mujoco_only"]["wall_min_rtf"] <= r["mujoco_only"]["wall_median_rtf"] <= r["mujoco_only"]["wall_max_rtf"]
-    assert r["campaign"] == {"workers": 1, "volunteers": 1, "trials": 4, "trials_per_s": result.campaign_trials_per_s}
-    assert r["full_campaign"]["s_estimated"] == pytest.approx(200 / result.campaign_trials_per_s)
+    c = r["campaign"]  # `vaf campaign` run in a fresh process, timed start to exit
+    assert c == {"workers": 1, "volunteers": 1, "reps": 1, "trials": 4, "wall_s": result.campaign_wall_s,
+                 "trials_per_s": pytest.approx(4 / result.campaign_wall_s)}
+    assert r["full_campaign"] == {"trials": 200, "s": pytest.approx(50 * c["wall_s"]), "measured": False}
+    assert "scaled from 4 trials" in stdout
     rtf = r["targets"]["closed_loop_wall_rtf_median"]
     assert rtf["value"] == r["closed_loop"]["wall_median_rtf"] and rtf["met"] == (rtf["value"] >= 100.0)
-    assert r["targets"]["full_campaign_s_estimated"]["comparison"] == "<="
+    assert r["targets"]["full_campaign_s"]["comparison"] == "<="
     assert r["mujoco_only_over_closed_loop"] == pytest.approx(r["mujoco_only"]["wall_median_rtf"]
                                                                / r["closed_loop"]["wall_median_rtf"])
     for t in ("VAF", "IAF-L"):  # the per-stage table, and its targets

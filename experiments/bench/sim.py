@@ -5,7 +5,10 @@ Six measurements, the first three printed with their medians:
    simulated seconds / wall seconds, after a warm-up that builds the cached simulation objects;
 2. MuJoCo only: the same scene stepped with mj_step (same substeps, servo holding the start pose);
    1 and 2 are also given per CPU second of this process, which other load on the machine does not change;
-3. campaign: trials per second of a small campaign with the given worker count (process start included);
+3. campaign: `vaf campaign` as a user runs it, in a fresh process with the given worker count, timed from start to
+   exit (imports, the workers' start, the trials, the tables, summary and figures); by default the full campaign,
+   otherwise (fewer volunteers or repetitions) scaled to it, an over-estimate (what is paid once is counted again
+   for every share of the trials);
 4. stages: one VAF and one IAF-L trial with each stage of the period timed (experiments/bench/stages.py), in µs
    per 4 ms period, beside the per-stage targets;
 5. warm-up, not in the rates above: the imports of a fresh worker process (a subprocess importing what a campaign
@@ -47,8 +50,9 @@ from experiments.bench.json_out import Target, add_out_argument, check_out_file,
 from experiments.bench.stages import ALL, StageTable, depth, measure_stages
 from experiments.cli.arguments import int_in
 from experiments.sweeps.executors import MAX_WORKERS, default_workers
-from experiments.known_goal.campaign import TrialJob, run_campaign, trial_spec
+from experiments.known_goal.campaign import TrialJob, trial_spec
 from experiments.known_goal.config import CampaignConfig
+from experiments.known_goal.tables import TRIALS_FILE, read_trials
 from experiments.known_goal.trials import trial_list
 from experiments.stability.sweep import LOCKSTEP_TRIALS
 
@@ -133,11 +137,12 @@ class SimBench:
 
     trials: int  # closed-loop trials timed
     campaign_volunteers: int
+    campaign_reps: int
     workers: int  # of the throughput campaign
     closed_loop: tuple[Rtf, ...]  # one per trial
     mujoco_only: tuple[Rtf, ...]  # one per repetition of MUJOCO_SIM_S simulated seconds
     campaign_trials: int
-    campaign_trials_per_s: float
+    campaign_wall_s: float  # the `vaf campaign` command, start to exit
     full_campaign_trials: int  # trials of the default (thesis) campaign
     stages: tuple[StageTable, ...] = ()  # one per STAGE_COLUMNS
     env_steps_per_s: float = float("nan")  # vaf/ManualGuidance-v0, action_every=5, a constant IAF-L action
@@ -145,8 +150,17 @@ class SimBench:
     sweep: SweepSpeed | None = None
 
     @property
-    def full_campaign_s_estimated(self) -> float:
-        return self.full_campaign_trials / self.campaign_trials_per_s
+    def campaign_trials_per_s(self) -> float:
+        return self.campaign_trials / self.campaign_wall_s
+
+    @property
+    def full_campaign_measured(self) -> bool:
+        return self.campaign_trials == self.full_campaign_trials
+
+    @property
+    def full_campaign_s(self) -> float:
+        """The full campaign's wall time: measured, or scaled from the smaller one's."""
+        return self.campaign_wall_s * self.full_campaign_trials / self.campaign_trials
 
     def spread(self, which: str, clock: str) -> Spread:
         """Spread of closed_loop or mujoco_only RTFs on the wall or the cpu clock."""
@@ -162,7 +176,7 @@ class SimBench:
         out = {
             "closed_loop_wall_rtf_median": Target(self.spread("closed_loop", "wall").median, ">=", TARGET_CLOSED_LOOP_RTF),
             "mujoco_only_over_closed_loop": Target(self.mujoco_ratio, "<=", TARGET_MUJOCO_RATIO),
-            "full_campaign_s_estimated": Target(self.full_campaign_s_estimated, "<=", TARGET_FULL_CAMPAIGN_S),
+            "full_campaign_s": Target(self.full_campaign_s, "<=", TARGET_FULL_CAMPAIGN_S),
             "gym_env_steps_per_s": Target(self.env_steps_per_s, ">=", TARGET_ENV_STEPS_PER_S),
         }
         if self.sweep is not None:
@@ -210,14 +224,15 @@ class SimBench:
 
     def rows(self) -> list[tuple[str, Spread, str]]:
         """The printed table: (measurement, spread, target)."""
-        tps, full_s = self.campaign_trials_per_s, self.full_campaign_s_estimated
+        tps, full_s = self.campaign_trials_per_s, self.full_campaign_s
+        how = "measured" if self.full_campaign_measured else f"scaled from {self.campaign_trials} trials"
         return [
             ("closed loop, 1 core [x real time]", self.spread("closed_loop", "wall"), f">= {TARGET_CLOSED_LOOP_RTF:g}"),
             ("closed loop, per CPU second [x real time]", self.spread("closed_loop", "cpu"), ""),
             ("MuJoCo only, 1 core [x real time]", self.spread("mujoco_only", "wall"), ""),
             ("MuJoCo only, per CPU second [x real time]", self.spread("mujoco_only", "cpu"), ""),
-            (f"campaign, {self.workers} worker(s), {self.campaign_trials} trials [trials/s]", Spread(tps, tps, tps), ""),
-            (f"-> full {self.full_campaign_trials}-trial campaign [s, estimated]", Spread(full_s, full_s, full_s),
+            (f"vaf campaign, {self.workers} worker(s), {self.campaign_trials} trials [trials/s]", Spread(tps, tps, tps), ""),
+            (f"-> full {self.full_campaign_trials}-trial campaign, start to exit [s, {how}]", Spread(full_s, full_s, full_s),
              f"<= {TARGET_FULL_CAMPAIGN_S:g}"),
             ("Gymnasium env, action_every 5, 1 core [steps/s]",
              Spread(self.env_steps_per_s, self.env_steps_per_s, self.env_steps_per_s), f">= {TARGET_ENV_STEPS_PER_S:g}"),
@@ -256,9 +271,11 @@ class SimBench:
         return {
             "closed_loop": {"trials": len(self.closed_loop), **rtfs("closed_loop")},
             "mujoco_only": {"repeats": len(self.mujoco_only), "sim_s_per_repeat": MUJOCO_SIM_S, **rtfs("mujoco_only")},
-            "campaign": {"workers": self.workers, "volunteers": self.campaign_volunteers, "trials": self.campaign_trials,
+            "campaign": {"workers": self.workers, "volunteers": self.campaign_volunteers, "reps": self.campaign_reps,
+                         "trials": self.campaign_trials, "wall_s": self.campaign_wall_s,
                          "trials_per_s": self.campaign_trials_per_s},
-            "full_campaign": {"trials": self.full_campaign_trials, "s_estimated": self.full_campaign_s_estimated},
+            "full_campaign": {"trials": self.full_campaign_trials, "s": self.full_campaign_s,
+                              "measured": self.full_campaign_measured},
             "mujoco_only_over_closed_loop": self.mujoco_ratio,
             "stages_us_per_period": {t: {s.stage: s.us_per_period for s in table.stages}
                                      for (t, _, _), table in zip(STAGE_COLUMNS, self.stages)},
@@ -343,22 +360,33 @@ def sweep_speed() -> SweepSpeed:
     return SweepSpeed(per_trial, lockstep, len(sweep.jobs(full)) * (full.duration_s + todo[0].sim.tare_s))
 
 
-def campaign_trials_per_s(cfg: CampaignConfig, workers: int) -> tuple[int, float]:
-    """(trials, trials per second) of a campaign with `cfg`'s counts, into a temporary folder."""
+def campaign_command_s(volunteers: int, reps: int, workers: int) -> tuple[int, float]:
+    """(trials, wall seconds) of `vaf campaign` with these counts in a fresh process, into a temporary folder."""
     with tempfile.TemporaryDirectory() as tmp:
-        run = run_campaign(cfg, Path(tmp) / "bench", workers, progress=False)
-    return len(run.rows), len(run.rows) / run.wall_s
+        out = Path(tmp) / "bench"
+        argv = [sys.executable, "-m", "experiments.cli", "campaign", "--out", str(out), "--volunteers", str(volunteers),
+                "--reps", str(reps), "--workers", str(workers), "--quiet"]
+        t0 = time.perf_counter()
+        done = subprocess.run(argv, capture_output=True, text=True)
+        wall_s = time.perf_counter() - t0
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(argv[1:])} failed ({done.returncode}): {done.stderr.strip()}")
+        trials = len(read_trials(out / TRIALS_FILE).rows)
+    return trials, wall_s
 
 
-def measure(trials: int = 4, campaign_volunteers: int = 2, workers: int | None = None) -> SimBench:
-    """The three measurements (module docstring) on the default campaign configuration."""
+def measure(trials: int = 4, campaign_volunteers: int | None = None, campaign_reps: int | None = None,
+            workers: int | None = None) -> SimBench:
+    """The measurements (module docstring) on the default campaign configuration; the campaign's counts are the
+    default's unless given."""
     cfg = CampaignConfig()
     workers = default_workers() if workers is None else workers
+    volunteers = cfg.experiment.volunteers if campaign_volunteers is None else campaign_volunteers
+    reps = cfg.experiment.reps if campaign_reps is None else campaign_reps
     loop = closed_loop_rtf(cfg, trials)
     bare = mujoco_only_rtf(cfg)
-    small = cfg.with_experiment(volunteers=campaign_volunteers, reps=1)
-    n, tps = campaign_trials_per_s(small, workers)
-    return SimBench(trials, campaign_volunteers, workers, tuple(loop), tuple(bare), n, tps, cfg.experiment.n_trials,
+    n, wall_s = campaign_command_s(volunteers, reps, workers)
+    return SimBench(trials, volunteers, reps, workers, tuple(loop), tuple(bare), n, wall_s, cfg.experiment.n_trials,
                     stage_tables(cfg), env_steps_per_s(), warm_up(), sweep_speed())
 
 
@@ -433,14 +461,16 @@ def stage_tables(cfg: CampaignConfig) -> tuple[StageTable, ...]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="vaf bench sim", description=__doc__.splitlines()[0], allow_abbrev=False)
     parser.add_argument("--trials", type=int_in(1, 100), default=4, help="closed-loop trials on one core, one per technique first (default 4)")
-    parser.add_argument("--campaign-volunteers", type=int_in(1, 100), default=2, metavar="N",
-                        help="volunteers of the throughput campaign (x 4 techniques x 1 rep; default 2)")
+    parser.add_argument("--campaign-volunteers", type=int_in(1, 100), default=None, metavar="N",
+                        help="volunteers of the timed `vaf campaign` (default: the full campaign's, 10)")
+    parser.add_argument("--campaign-reps", type=int_in(1, 100), default=None, metavar="R",
+                        help="repetitions of the timed `vaf campaign` (default: the full campaign's, 5)")
     parser.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=default_workers(),
                         help=f"workers of the throughput campaign (default {default_workers()})")
     add_out_argument(parser)
     args = parser.parse_args(argv)
     check_out_file(args.out)
-    result = measure(args.trials, args.campaign_volunteers, args.workers)
+    result = measure(args.trials, args.campaign_volunteers, args.campaign_reps, args.workers)
     print(f"{'measurement':<52} {'median':>9} {'min':>9} {'max':>9}  target")
     for name, values, target in result.rows():
         print(f"{name:<52} {values.median:9.1f} {values.min:9.1f} {values.max:9.1f}  {target}")
@@ -450,7 +480,8 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print("\n".join(result.target_lines()))
     print(json.dumps(result.summary()))
-    params = {"trials": args.trials, "campaign_volunteers": args.campaign_volunteers, "workers": args.workers}
+    params = {"trials": args.trials, "campaign_volunteers": result.campaign_volunteers,
+              "campaign_reps": result.campaign_reps, "workers": args.workers}
     write_json_report(args.out, "bench sim", params, result)
     return 0
 
