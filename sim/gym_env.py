@@ -218,6 +218,7 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         self._plant = Plant(sim.plant)
         self._q_start = start_configuration(np.asarray(task.p_start_world))
         self._goal_world = np.asarray(task.p_goal_world, dtype=float)
+        self._goal_xy = (float(self._goal_world[0]), float(self._goal_world[1]))
         T = sim.plant.period_s
         if not reward.oscillation_band_hz < 0.5 / T:
             raise SimConfigError(
@@ -395,12 +396,12 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
         """One sample (per axis) of the oscillation high-pass (biquad, transposed direct form II), in plain floats:
         at 3 components numpy's per-call overhead was most of its cost."""
         b0, b1, b2, a1, a2 = self._hp_coefficients
-        y = []
-        for i, (xi, (z0, z1)) in enumerate(zip(x, self._hp_state)):
-            yi = b0 * xi + z0
-            self._hp_state[i] = (b1 * xi - a1 * yi + z1, b2 * xi - a2 * yi)
-            y.append(yi)
-        return y[0], y[1], y[2]
+        (z0x, z1x), (z0y, z1y), (z0z, z1z) = self._hp_state
+        x_x, x_y, x_z = x
+        y_x, y_y, y_z = b0 * x_x + z0x, b0 * x_y + z0y, b0 * x_z + z0z
+        self._hp_state = [(b1 * x_x - a1 * y_x + z1x, b2 * x_x - a2 * y_x), (b1 * x_y - a1 * y_y + z1y, b2 * x_y - a2 * y_y),
+                          (b1 * x_z - a1 * y_z + z1z, b2 * x_z - a2 * y_z)]
+        return y_x, y_y, y_z
 
     def _position_error_m(self) -> float:
         p = self._state.p_world_grip
@@ -408,9 +409,11 @@ class ManualGuidanceEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _observation(self) -> np.ndarray:
         s = self._state
-        goal_rel = self._goal_world[:2] - s.p_world_grip[:2]
-        obs = np.concatenate([self._f_world, s.p_world_grip, s.v_world_grip, goal_rel, self._params])
-        return np.clip(obs, OBS_LOW, OBS_HIGH).astype(np.float32)
+        p = s.p_world_grip.tolist()
+        gx, gy = self._goal_xy
+        # one array from plain floats (the same subtractions), clipped in float64, then float32: ~2x fewer numpy calls
+        obs = np.array([*self._f_world.tolist(), *p, *s.v_world_grip.tolist(), gx - p[0], gy - p[1], *self._params])
+        return np.clip(obs, OBS_LOW, OBS_HIGH, out=obs).astype(np.float32)
 
 
 _ACTION_REPR = reprlib.Repr()  # Python 3.11's Repr takes no keyword arguments
@@ -419,6 +422,10 @@ _ACTION_REPR.maxother, _ACTION_REPR.maxstring, _ACTION_REPR.maxlist, _ACTION_REP
 
 def check_action(action: Any) -> np.ndarray:
     """The action as a float (2,) array clipped to [-1, 1]; SimActionError unless it holds 2 real, finite numbers."""
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.char in "fd":  # what agents send
+        u, v = action.tolist()  # plain floats: the same values, without numpy's per-call cost (~20 µs a step)
+        if math.isfinite(u) and math.isfinite(v):
+            return np.array((-1.0 if u < -1.0 else 1.0 if u > 1.0 else u, -1.0 if v < -1.0 else 1.0 if v > 1.0 else v))
     a = None
     if isinstance(action, list | tuple | np.ndarray):
         try:
