@@ -76,14 +76,17 @@ class CampaignConfig:
 
     def check_controllers(self) -> None:
         """Build every technique's controller once, as a trial would: ExperimentConfigError naming the dotted key
-        for anything the controller refuses that loading did not catch (call before writing a results folder)."""
+        for anything the controller refuses that loading did not catch (call before writing a results folder).
+        They are built on the reference engine: the compiled one refuses nothing of a configuration (it leaves the
+        periods it does not run to the reference), and loading its kernels here would cost this process, which runs
+        no trial, ~0.75 s before the workers start."""
         from controller.controller import AdmittanceController
         from controller.errors import ControllerError
 
         kinematics = _kinematics()
         for name, ctrl in self.controllers:
             try:
-                AdmittanceController(ctrl, kinematics)
+                AdmittanceController(replace(ctrl, engine="reference"), kinematics)
             except (ControllerError, ValueError) as exc:
                 raise ExperimentConfigError(dotted(f"controllers.{name}: {exc}")) from None
         if self.experiment.operator:
