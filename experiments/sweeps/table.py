@@ -3,11 +3,10 @@
 A sweep keeps its results in a folder: config.toml (what determines the results) and one or more CSV tables.
 Each finished row is appended at once (`ResumableTable.append`: one write, flushed and fsynced; a trial's
 companion rows in one write, `extend`), so after a crash a table holds whole rows plus at most one partial last
-line. A rerun checks that the folder holds the same
-configuration (`ResultsFolder.prepare`), reads back the whole rows of the keys it plans (`recover`), rewrites
-the table with them (`rewrite`, atomic: a temporary file, fsynced, then renamed over it) and runs only the
-missing keys; at the end the table is rewritten in job order, so it does not depend on worker counts or
-interruptions.
+line. A rerun checks that the folder holds the same configuration (`ResultsFolder.prepare`), reads back the whole
+rows of the keys it plans (`recover`), rewrites the table with them (`rewrite`, atomic: a temporary file, fsynced,
+then renamed over it) and runs only the missing keys; at the end the table is rewritten in job order, so it does
+not depend on worker counts or interruptions.
 
 A table may have a companion that is appended first, e.g. the campaign's series.csv (101 rows per trial)
 before trials.csv (one row per trial, the row that marks a trial complete): the companion is recovered with
