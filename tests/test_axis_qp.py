@@ -4,12 +4,14 @@ Jacobians come from a small DH model of the IRB140 (MODEL.md table) with finite 
 these tests do not depend on controller/kinematics.py.
 """
 
+import itertools
 import math
 
 import numpy as np
 import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
+from scipy.linalg import null_space
 from scipy.optimize import linprog, lsq_linear, minimize
 
 from controller.axis_qp import AXIS_SOLVERS, AxisQp, AxisQpConfig, AxisQpResult
@@ -216,6 +218,33 @@ def gap_bound(cfg, q, J, r, p_e, p_s, dq) -> float:
         lam[on] = x[:on.sum()]
         best = min(best, bound(lam, x[on.sum():]))
     return best
+
+
+def exact_gap(cfg, q, J, r, p_e, p_s, dq) -> float:
+    """cost(dq) - (optimal cost), the optimum found exactly: in the equalities' null space (2 or 3 dimensions) the
+    cost is strictly convex, so its minimum over the polytope is the unconstrained minimum restricted to the affine
+    span of some independent set of at most that many constraints held as equalities; every such set is tried and
+    the best feasible point kept. No multipliers are needed, so a degenerate vertex (more constraints held than
+    dimensions: the multipliers are not unique and a least-squares fit of them can diverge) is decided too."""
+    lbx, ubx = box(cfg, q)
+    A_eq, A_in, b_in, _ = rows(cfg, J, r, p_e, p_s)
+    H, g = cost_terms(cfg, J, r)
+    N = null_space(A_eq)  # dq = N z
+    eye = np.eye(6)
+    C, d = np.vstack([A_in, eye, -eye]) @ N, np.r_[b_in, lbx, -ubx]
+    Hz, gz = N.T @ H @ N, N.T @ g
+    k = N.shape[1]
+    best = math.inf
+    for size in range(k + 1):
+        for held in itertools.combinations(range(len(C)), size):
+            A = C[list(held)]
+            K = np.block([[Hz, -A.T], [A, np.zeros((size, size))]])
+            if np.linalg.matrix_rank(K) < k + size:
+                continue  # dependent rows: the same point comes from an independent subset
+            z = np.linalg.solve(K, np.r_[-gz, d[list(held)]])[:k]
+            if np.all(C @ z >= d - 1e-12):
+                best = min(best, 0.5 * z @ Hz @ z + gz @ z)
+    return float(0.5 * dq @ H @ dq + g @ dq - best)
 
 
 # --- configuration ---
@@ -501,10 +530,14 @@ directions = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array
 # Joints 2 and 5 on their lower limits, joint 6 on its upper one: DAQP alone answered ~1.3e-6 rad
 # short of the q2 bound it held (cost 6.7e-4 above the optimum, see the test after this one).
 DAQP_SHORT_OF_BOUND = (Q_MIN + np.array([0.875, 0.0, 0.171875, 0.875, 0.0, 1.0]) * (Q_MAX - Q_MIN), np.array([-1.0, 0.0, 0.0]))
+# Joints 2 and 4 on their lower limits, 3 and 6 on their upper ones, pushed at 45°: five constraints held at a zero
+# step in a 2-dimensional null space (a degenerate vertex), the optimum (found by a CI run).
+DEGENERATE_ZERO_STEP = Q_MIN + np.array([0.5, 0.0, 0.984375, 0.0, 0.1875, 1.0]) * (Q_MAX - Q_MIN)
 
 
 @given(joint_states, directions, st.booleans(), st.sampled_from([0.0, 0.2, 0.3]))
 @example(q=DAQP_SHORT_OF_BOUND[0], r=DAQP_SHORT_OF_BOUND[1], planar=True, column_radius=0.0)
+@example(q=DEGENERATE_ZERO_STEP, r=np.array([1.0, 1.0, 0.0]), planar=True, column_radius=0.0)
 @settings(max_examples=150, deadline=None)
 def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, column_radius) -> None:
     cfg = AxisQpConfig(planar=planar, column_radius_m=column_radius)
@@ -521,7 +554,11 @@ def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, co
     # (assert_kkt_optimal) is no certificate here: whatever its active_tol, a bound held s short
     # with multiplier lam costs lam s. With 1e-6 it passed answers 3e-3 above the optimal cost
     # (s ~ 1e-7, lam ~ 500); with 1e-8 it fails answers 2.4e-8 short of a bound (lam = 38, 9e-7 above).
-    assert gap_bound(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-6 + 1e-9
+    # At a degenerate vertex the certificate can be loose (multipliers ~1e9 from bvls, a residual of ~1e-5): there
+    # the exact optimum decides (joints 2 and 4 on their lower bounds, 3 and 6 on their upper ones, the "forward" row
+    # held, a zero step that is the optimum, certified only to 5.7e-6).
+    assert (gap_bound(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-6 + 1e-9
+            or exact_gap(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-6 + 1e-9)
     if res.status == "fallback_zero_step":
         assert np.linalg.norm(J[:3] @ res.dq_rad) < 1e-3 * cfg.step_m
         assert np.allclose(res.v1, r_hat(cfg, r))
@@ -533,6 +570,30 @@ def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, co
         assert res.v1 @ r_hat(cfg, r) >= -1e-9
     if planar:
         assert res.v1[2] == 0.0
+
+
+@given(joint_states, directions, st.booleans())
+@settings(max_examples=40, deadline=None)
+def test_the_exact_optimum_is_slsqps_where_slsqp_converges(q, r, planar) -> None:
+    """The oracle `exact_gap` itself: zero at SLSQP's converged answers, never below the cost of a feasible point
+    (dq = 0 is always feasible), and large for a point that is not optimal."""
+    cfg = AxisQpConfig(planar=planar)
+    q, J, p_e, p_s = state(q)
+    assert exact_gap(cfg, q, J, r, p_e, p_s, np.zeros(6)) >= -1e-12
+    ref = slsqp(cfg, q, J, r, p_e, p_s)
+    if ref.success:
+        assert exact_gap(cfg, q, J, r, p_e, p_s, ref.x) == pytest.approx(0.0, abs=1e-7)
+
+
+def test_the_exact_optimum_sees_an_answer_short_of_a_held_bound() -> None:
+    cfg = AxisQpConfig()
+    q, J, p_e, p_s = state(DAQP_SHORT_OF_BOUND[0])
+    r = DAQP_SHORT_OF_BOUND[1]
+    ref = slsqp(cfg, q, J, r, p_e, p_s)
+    short = ref.x.copy()
+    short[1] = 1.29e-6  # DAQP's answer: dq2 1.29e-6 above the q2 bound it held (6.7e-4 above the optimal cost)
+    assert exact_gap(cfg, q, J, r, p_e, p_s, ref.x) == pytest.approx(0.0, abs=1e-9)
+    assert exact_gap(cfg, q, J, r, p_e, p_s, short) > 1e-6
 
 
 def test_daqp_answer_short_of_a_held_bound_is_rejected_and_solved_again() -> None:

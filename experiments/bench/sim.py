@@ -471,9 +471,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     check_out_file(args.out)
     result = measure(args.trials, args.campaign_volunteers, args.campaign_reps, args.workers)
-    print(f"{'measurement':<52} {'median':>9} {'min':>9} {'max':>9}  target")
-    for name, values, target in result.rows():
-        print(f"{name:<52} {values.median:9.1f} {values.min:9.1f} {values.max:9.1f}  {target}")
+    rows = result.rows()
+    width = max(len(name) for name, _, _ in rows)
+    print(f"{'measurement':<{width}} {'median':>9} {'min':>9} {'max':>9}  target")
+    for name, values, target in rows:
+        print(f"{name:<{width}} {values.median:9.1f} {values.min:9.1f} {values.max:9.1f}  {target}")
     print()
     print("\n".join(result.stage_lines()))
     print("\n".join(result.warm_up_lines()))
