@@ -27,7 +27,8 @@ Method (dense, IEEE double, no fastmath; Nocedal & Wright, Numerical Optimizatio
    q5 = 0, |Zᵀ e_5| ~ 1e-7). A constraint with |Zᵀ a_i| <= DROP_TOL |a_i| is taken as implied by the equalities and
    dropped: every d_i <= 0 (the bounds are relaxed so that dq = 0 is feasible), so it holds for every y, and the
    answer violates it by at most DROP_TOL |a_i| |dq| (~1e-11 rad). Kept, its direction would be noise (eps kappa_i >
-   2e-6), and where the cost is flat (curvature mu only) that noise would move the optimum by O(1).
+   2e-6), and where the cost is flat (curvature mu only) that noise would move the optimum by O(1). So is a zone row
+   with |a_i| <= NOISE_ROW_TOL |J_p|_F: the arm cannot move along the zone's normal, and the row is rounding noise.
 4. The primal active-set method (N&W Algorithm 16.3) from y = 0, which satisfies every constraint exactly: no phase
    1, and the degenerate problems whose only feasible point is dq = 0 (relaxed constraints surrounding it) are solved
    by the same iterations (zero steps between working sets at the vertex) instead of being misjudged infeasible, as
@@ -54,7 +55,7 @@ Method (dense, IEEE double, no fastmath; Nocedal & Wright, Numerical Optimizatio
    lam_x + (dg/ddq)ᵀ lam_g = 0.
 6. info and flags by axis_qp.py's formulas (`_build`'s post-processing graph), the optimality gap bound B included.
    The answer is accepted (return code OK) only if its worst violation <= ACCEPT_VIOLATION and B <= ACCEPT_GAP,
-   axis_qp.py's own acceptance test. If it is not (or steps 4-5 found no verified point), steps 4-6 run again with
+   axis_qp.py's own acceptance test, with B's own rounding (DIAG_GAP_ROUNDING) added to it. If it is not (or steps 4-5 found no verified point), steps 4-6 run again with
    the dependence floor ROBUST_INDEP (~sqrt(eps)): constraints closer than that to the working set's span count as
    dependent, so a near-parallel pair acts as one plane; skipping one moves it by at most 1e-8 of the step, while
    keeping both would cost eps / their angle (the classical balance; a thin wedge of relaxed constraints through dq =
@@ -85,7 +86,11 @@ n_flags = 20 + n_zones, with n_eq = 3 hold_orientation + planar, n_zones = 2 + (
                            2j + 1 its upper bound, bit 12 + r inequality row r of g after the equalities),
                            DIAG_ROUNDING (ROUNDING kappa_W / min |T_jj| of the final working set, plus the floor:
                            the relative rounding its solve allows, ~2e-14 unless constraints in it are nearly
-                           parallel or nearly implied by the equalities)
+                           parallel or nearly implied by the equalities), DIAG_GAP_ROUNDING (how far the computed
+                           B may be below the exact one: GAP_ROUNDING sum_j w_j (|grad f|_j + |lam_x,j| + sum_i
+                           |dg_i/ddq_j| |lam_g,i|), the rounding of the residual it sums; an answer is accepted only
+                           with B + DIAG_GAP_ROUNDING <= ACCEPT_GAP, so multipliers ~1e9 on a nearly dependent working
+                           set cannot certify a point: one certified a zero step 1.1e-3 above the optimal cost)
 
 Compiled with numba, `cache=True` (as box_qp.py). Work arrays: three allocations per solve (a stack of matrices,
 one of vectors, one of integers), taken apart by integer indexing only (numba's slices and reshapes cost ~15 ns
@@ -147,7 +152,8 @@ DIAG_METHOD = 4
 DIAG_N_ACTIVE = 5
 DIAG_WORKING_SET = 6
 DIAG_ROUNDING = 7
-N_DIAG = 8
+DIAG_GAP_ROUNDING = 8
+N_DIAG = 9
 N_OUT = OUT_DIAG + N_DIAG  # 83
 
 # --- return codes ---
@@ -160,6 +166,11 @@ NOT_CERTIFIED = 3
 _ACTIVE_TOL = 1e-8  # [rad] or [m]: axis_qp.py's flags threshold
 RANK_TOL = 1e-12  # pivoted-QR diagonal of Eᵀ, relative to the largest: below it a row of E is dependent
 DROP_TOL = 1e-10  # |Zᵀ a| / |a| below it: implied by the equalities (its unit normal would be known to > 2e-6 only)
+# |a| of a zone row J_pᵀ n below it, times |J_p|_F: the arm cannot move along the zone's normal n (to first order), and
+# the row is J_p's and n's rounding (~eps |J_p|), its direction noise. Kept, that noise is an O(1) half-space through
+# dq = 0 (one forbade the +y push with the arm stretched along x: a zero step 0.29 above the optimal cost); dropped,
+# the answer violates it by at most NOISE_ROW_TOL |J_p|_F |dq| (~1e-13 m)
+NOISE_ROW_TOL = 1e-12
 INDEP_TOL = 1e-12  # distance of unit normals from the working set's span below it, times kappa: dependent
 FEAS_TOL = 1e-12  # slack of a unit-normal constraint in y accepted as >= 0, times (kappa_i + |d_i|)
 ROUNDING = 100.0 * 2.220446049250313e-16  # relative rounding of a solve, divided by the working set's min |T_jj|
@@ -171,7 +182,8 @@ MAX_ITER = 100  # active-set iterations (adds + drops)
 ALPHA_TIE = 1e-14  # step lengths (fractions of the step) this small count as 0: a degenerate step
 MAX_SUBSETS = 20000  # enumeration budget (m = 2: 137 subsets of 16 constraints, m = 3: 697)
 ACCEPT_VIOLATION = 1e-6  # [rad] or [m]: worst violation of an accepted answer (axis_qp.py's _VIOLATION_TOL)
-ACCEPT_GAP = 1e-6  # cost units: gap bound B of an accepted answer (axis_qp.py's _GAP_TOL)
+ACCEPT_GAP = 1e-6  # cost units: gap bound B of an accepted answer (axis_qp.py's _GAP_TOL), its rounding included
+GAP_ROUNDING = 16.0 * 2.220446049250313e-16  # relative rounding of a residual sum of ~12 products (B's |s_j|)
 
 # --- work arrays: mats[_MAT_*] (16, 9), vecs[_VEC_*] (16,), ints[_INT_*] (16,) ---
 _MAT_NORMALS = 0  # (4, 3) the rows' unit normals n_r: zones (column, [floor], reach), then r_hat
@@ -745,13 +757,17 @@ def _reduced_constraints(P: np.ndarray, rank: int, n_eq: int, n_rows: int, mats:
                          ints: np.ndarray) -> int:
     """The inequalities in y with unit normals: c_i = Zᵀ a_i / |Zᵀ a_i| (C), d_i = bound / |Zᵀ a_i| (d),
     |Zᵀ a_i| (scale), |a_i| / |Zᵀ a_i| (kappa) and the constraint number t (ident); those implied by the equalities
-    dropped. Returns their number."""
+    dropped, and the zone rows that are rounding noise (NOISE_ROW_TOL). Returns their number."""
     Z, C, normals = mats[_MAT_Z], mats[_MAT_C], mats[_MAT_NORMALS]
     lbx, ubx, lbg, d, scale, a_row = (vecs[_VEC_LBX], vecs[_VEC_UBX], vecs[_VEC_LBG], vecs[_VEC_D], vecs[_VEC_SCALE],
                                       vecs[_VEC_WORK])
     kappa = vecs[_VEC_KAPPA]
     ident = ints[_INT_IDENT]
     m = N_JOINTS - rank
+    j_norm = 0.0  # |J_p|_F
+    for b in range(3 * N_JOINTS):
+        j_norm += P[_P_J + b] * P[_P_J + b]
+    j_norm = math.sqrt(j_norm)
     n_c = 0
     for t in range(2 * N_JOINTS + n_rows):
         _constraint_row(P, normals, t, a_row)
@@ -762,6 +778,8 @@ def _reduced_constraints(P: np.ndarray, rank: int, n_eq: int, n_rows: int, mats:
         a_norm = 0.0
         for b in range(N_JOINTS):
             a_norm += a_row[b] * a_row[b]
+        if t >= 2 * N_JOINTS and not math.sqrt(a_norm) > NOISE_ROW_TOL * j_norm:
+            continue  # a zone the arm cannot move along: its bound <= 0 holds for every y, to rounding
         c_norm = 0.0
         for a in range(m):
             s = 0.0
@@ -918,14 +936,24 @@ def _post(P: np.ndarray, k: np.ndarray, n_eq: int, n_rows: int, mats: np.ndarray
         u[2] += lam_g[n_eq - 1]
     kkt = 0.0
     gap = 0.0
+    gap_rounding = 0.0  # sum_j w_j (the magnitudes the residual res_j sums), times GAP_ROUNDING below
     complementarity = 0.0
     for j in range(N_JOINTS):
         res = 2.0 * mu * x[j] + lam_x[j]
+        size = abs(2.0 * mu * x[j]) + abs(lam_x[j])
         for i in range(3):
             res += P[_P_J + 6 * i + j] * u[i]
+            u_size = abs(2.0 * (v[i] / delta - normals[n_rows - 1, i]) / delta)
+            for r in range(n_rows):
+                u_size += abs(lam_g[n_eq + r] * normals[r, i])
+            if planar and i == 2:
+                u_size += abs(lam_g[n_eq - 1])
+            size += abs(P[_P_J + 6 * i + j]) * u_size
         if hold:
             for i in range(3):
                 res += P[_P_J + 6 * (3 + i) + j] * lam_g[i]
+                size += abs(P[_P_J + 6 * (3 + i) + j] * lam_g[i])
+        gap_rounding += size * max(ubx[j] - x[j], x[j] - lbx[j])
         kkt = max(kkt, abs(res))
         gap += lam_x[j] * ((ubx[j] if lam_x[j] > 0.0 else lbx[j]) - x[j])
         gap += abs(res) * max(ubx[j] - x[j], x[j] - lbx[j])
@@ -937,6 +965,7 @@ def _post(P: np.ndarray, k: np.ndarray, n_eq: int, n_rows: int, mats: np.ndarray
         gap += lam * ((hi if lam > 0.0 else lbg[n_eq + r]) - g[n_eq + r])
         complementarity = max(complementarity, abs(lam) * (g[n_eq + r] - lbg[n_eq + r]))
     out[OUT_INFO + 6] = gap
+    out[OUT_DIAG + DIAG_GAP_ROUNDING] = GAP_ROUNDING * gap_rounding
     out[OUT_DIAG + DIAG_KKT] = kkt
     out[OUT_DIAG + DIAG_COMPLEMENTARITY] = complementarity
 
@@ -993,7 +1022,8 @@ def solve_into(P: np.ndarray, k: np.ndarray, out: np.ndarray) -> int:
         _post(P, k, n_eq, n_rows, mats, vecs, out)
         if not verified:
             code = NOT_CONVERGED
-        elif not (out[OUT_INFO + 4] <= ACCEPT_VIOLATION and out[OUT_INFO + 6] <= ACCEPT_GAP):
+        elif not (out[OUT_INFO + 4] <= ACCEPT_VIOLATION
+                  and out[OUT_INFO + 6] + out[OUT_DIAG + DIAG_GAP_ROUNDING] <= ACCEPT_GAP):
             code = NOT_CERTIFIED
         else:
             code = OK

@@ -533,11 +533,22 @@ DAQP_SHORT_OF_BOUND = (Q_MIN + np.array([0.875, 0.0, 0.171875, 0.875, 0.0, 1.0])
 # Joints 2 and 4 on their lower limits, 3 and 6 on their upper ones, pushed at 45°: five constraints held at a zero
 # step in a 2-dimensional null space (a degenerate vertex), the optimum (found by a CI run).
 DEGENERATE_ZERO_STEP = Q_MIN + np.array([0.5, 0.0, 0.984375, 0.0, 0.1875, 1.0]) * (Q_MAX - Q_MIN)
+# The arm stretched along x beyond the reach radius, joints 1, 2, 4 and 6 on their lower limits: it cannot move along x,
+# so the reach zone's row J_pᵀ n is rounding noise (~7e-17), and normalised it forbade the +y push (found by a hypothesis
+# run with another seed).
+STRETCHED_ALONG_X = Q_MIN + np.array([0.0, 0.0, 0.5, 0.0, 0.5, 0.0]) * (Q_MAX - Q_MIN)
+# Joints 1-3 near their upper limits, the grip inside the column and below the floor: the kernel's working set at a zero
+# step was nearly dependent, its multipliers ~8e9, and its gap bound (6.4e-7, computed) below its own rounding (~4e-5):
+# it certified a zero step 1.1e-3 above the optimal cost.
+HUGE_MULTIPLIERS = (Q_MIN + np.array([0.984375, 0.984375, 0.984375, 0.5, 0.5105255415130319, 0.8995230362693271])
+                    * (Q_MAX - Q_MIN), np.array([0.6081349852025424, -0.03231542689774547, -0.5630537360590007]))
 
 
 @given(joint_states, directions, st.booleans(), st.sampled_from([0.0, 0.2, 0.3]))
 @example(q=DAQP_SHORT_OF_BOUND[0], r=DAQP_SHORT_OF_BOUND[1], planar=True, column_radius=0.0)
 @example(q=DEGENERATE_ZERO_STEP, r=np.array([1.0, 1.0, 0.0]), planar=True, column_radius=0.0)
+@example(q=STRETCHED_ALONG_X, r=np.array([0.0, 1.0, 0.0]), planar=False, column_radius=0.0)
+@example(q=HUGE_MULTIPLIERS[0], r=HUGE_MULTIPLIERS[1], planar=False, column_radius=0.2)
 @settings(max_examples=150, deadline=None)
 def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, column_radius) -> None:
     cfg = AxisQpConfig(planar=planar, column_radius_m=column_radius)
@@ -574,15 +585,21 @@ def test_random_states_satisfy_every_constraint_and_are_optimal(q, r, planar, co
 
 @given(joint_states, directions, st.booleans())
 @settings(max_examples=40, deadline=None)
-def test_the_exact_optimum_is_slsqps_where_slsqp_converges(q, r, planar) -> None:
-    """The oracle `exact_gap` itself: zero at SLSQP's converged answers, never below the cost of a feasible point
-    (dq = 0 is always feasible), and large for a point that is not optimal."""
+def test_the_exact_optimum_is_never_above_a_feasible_point_and_is_daqps(q, r, planar) -> None:
+    """The oracle `exact_gap` itself, against points it did not compute: never negative at a feasible point (dq = 0,
+    SLSQP's answer), so no optimum is missed; at most 1e-6 at DAQP's accepted answers, so no infeasible point is
+    taken for the optimum. (SLSQP's own "success" is no reference: at degenerate vertices it stops short. DAQP's
+    answers may be below the optimum: feasible only to its tolerance, which bounds held with multipliers ~500 turn
+    into ~5e-6 of cost.)"""
     cfg = AxisQpConfig(planar=planar)
     q, J, p_e, p_s = state(q)
-    assert exact_gap(cfg, q, J, r, p_e, p_s, np.zeros(6)) >= -1e-12
     ref = slsqp(cfg, q, J, r, p_e, p_s)
-    if ref.success:
-        assert exact_gap(cfg, q, J, r, p_e, p_s, ref.x) == pytest.approx(0.0, abs=1e-7)
+    assert exact_gap(cfg, q, J, r, p_e, p_s, np.zeros(6)) >= -1e-12
+    if ref.success:  # SLSQP's answer, feasible to its ~1e-10 (bounds held with multipliers ~500: ~1e-7 of cost)
+        assert exact_gap(cfg, q, J, r, p_e, p_s, ref.x) >= -1e-7
+    daqp = AxisQp(AxisQpConfig(planar=planar, solver="daqp"), Q_MIN, Q_MAX, QD_MAX, PERIOD_S).solve(q, J, r, p_e, p_s)
+    if daqp.status != "fallback_solver_failed":
+        assert exact_gap(cfg, q, J, r, p_e, p_s, daqp.dq_rad) <= 1e-6
 
 
 def test_the_exact_optimum_sees_an_answer_short_of_a_held_bound() -> None:
@@ -594,6 +611,34 @@ def test_the_exact_optimum_sees_an_answer_short_of_a_held_bound() -> None:
     short[1] = 1.29e-6  # DAQP's answer: dq2 1.29e-6 above the q2 bound it held (6.7e-4 above the optimal cost)
     assert exact_gap(cfg, q, J, r, p_e, p_s, ref.x) == pytest.approx(0.0, abs=1e-9)
     assert exact_gap(cfg, q, J, r, p_e, p_s, short) > 1e-6
+
+
+def test_a_zone_row_that_is_rounding_noise_does_not_block_the_step() -> None:
+    cfg = AxisQpConfig(planar=False)
+    q, J, p_e, p_s = state(STRETCHED_ALONG_X)
+    r = np.array([0.0, 1.0, 0.0])
+    _, A_in, _, names = rows(cfg, J, r, p_e, p_s)
+    assert np.linalg.norm(A_in[names.index("reach")]) < 1e-12 * np.linalg.norm(J[:3])  # the reach row: noise
+    res = AxisQp(cfg, Q_MIN, Q_MAX, QD_MAX, PERIOD_S).solve(q, J, r, p_e, p_s)
+    daqp = AxisQp(AxisQpConfig(planar=False, solver="daqp"), Q_MIN, Q_MAX, QD_MAX, PERIOD_S).solve(q, J, r, p_e, p_s)
+    assert res.status == daqp.status == "optimal" and not res.fallback
+    assert exact_gap(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-9  # a zero step would be 0.29 above the optimum
+    assert np.allclose(res.dq_rad, daqp.dq_rad, atol=1e-8) and res.v1 @ r > 0.5
+
+
+@pytest.mark.parametrize("planar", [False, True])
+def test_a_gap_bound_below_its_own_rounding_certifies_nothing(planar: bool) -> None:
+    cfg = AxisQpConfig(planar=planar, column_radius_m=0.2)
+    q, J, p_e, p_s = state(HUGE_MULTIPLIERS[0])
+    r = HUGE_MULTIPLIERS[1]
+    qp = AxisQp(cfg, Q_MIN, Q_MAX, QD_MAX, PERIOD_S)
+    qp._p[:] = np.concatenate([q, J.ravel(), r, p_e, p_s])
+    qp._eval()  # the kernel alone: certified only if it is right
+    kernel_ok = qp._buffer.ret() == 0
+    assert not kernel_ok or exact_gap(cfg, q, J, r, p_e, p_s, qp._dq) <= 1e-6
+    res = qp.solve(q, J, r, p_e, p_s)  # and the axis: the optimum, not a zero step
+    assert res.status == "optimal" and exact_gap(cfg, q, J, r, p_e, p_s, res.dq_rad) <= 1e-6
+    assert cost(cfg, J, r, res.dq_rad) < cost(cfg, J, r, np.zeros(6)) - 1e-3
 
 
 def test_daqp_answer_short_of_a_held_bound_is_rejected_and_solved_again() -> None:
