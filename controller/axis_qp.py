@@ -53,7 +53,9 @@ answer's cost is within 1e-6 of the optimum and, as f - f* >= |J_p (x - x*)|²/d
 J_p x within 1e-3 delta of the optimal one. (DAQP can stop on a working set whose LDL factors have
 lost accuracy -- H's eigenvalues span 2 mu to ~1e3, so pivots range over ~12 decades -- and report
 "optimal" for a point ~1e-6 rad off a bound it holds with a multiplier of ~500: feasible, stationary
-to 1e-13, but with B ~ 7e-4. Correct answers have B < 1e-9 on the bench trajectory.) A rejected
+to 1e-13, but with B ~ 7e-4. Correct answers have B < 1e-9 on the bench trajectory.) B is computed, so it is
+only as good as its rounding: the compiled solver adds that rounding to B before the test (axis_qp_kernel.py,
+DIAG_GAP_ROUNDING; multipliers ~1e9 once made a computed B of 6.4e-7 out of a true gap of 1.1e-3). A rejected
 answer is solved again, from a cold start, by other methods in turn (`retry_solvers`: after the compiled
 solver DAQP, after DAQP qrqp, then DAQP in proximal-point mode) under the same test; `n_retries` counts the
 solves that needed them.
