@@ -55,11 +55,11 @@ Method (dense, IEEE double, no fastmath; Nocedal & Wright, Numerical Optimizatio
    lam_x + (dg/ddq)ᵀ lam_g = 0.
 6. info and flags by axis_qp.py's formulas (`_build`'s post-processing graph), the optimality gap bound B included.
    The answer is accepted (return code OK) only if its worst violation <= ACCEPT_VIOLATION and B <= ACCEPT_GAP,
-   axis_qp.py's own acceptance test, with B's own rounding (DIAG_GAP_ROUNDING) added to it. If it is not (or steps 4-5 found no verified point), steps 4-6 run again with
-   the dependence floor ROBUST_INDEP (~sqrt(eps)): constraints closer than that to the working set's span count as
-   dependent, so a near-parallel pair acts as one plane; skipping one moves it by at most 1e-8 of the step, while
-   keeping both would cost eps / their angle (the classical balance; a thin wedge of relaxed constraints through dq =
-   0, angle 4e-11, cost 1e-6 rad). DIAG_METHOD tells which pass answered (rare: hypothesis-found edge states).
+   axis_qp.py's own acceptance test, with B's own rounding (DIAG_GAP_ROUNDING) added to it. If it is not (or steps
+   4-5 found no verified point), steps 4-6 run again with the dependence floor ROBUST_INDEP (~sqrt(eps)): constraints
+   closer than that to the working set's span count as dependent, so a near-parallel pair acts as one plane; skipping
+   one moves it by at most 1e-8 of the step, while keeping both would cost eps / their angle (the classical balance;
+   a thin wedge of relaxed constraints through dq = 0, angle 4e-11, cost 1e-6 rad). DIAG_METHOD tells which pass answered (rare: hypothesis-found edge states).
    Typical answers have B ~ 1e-14; B is only as small as rounding allows in its residual grad f + lam_x + (dg/ddq)ᵀ
    lam_g, ~eps |lam|, and near singular configurations the exact multipliers reach 1e7 or more.
 
@@ -154,7 +154,7 @@ DIAG_WORKING_SET = 6
 DIAG_ROUNDING = 7
 DIAG_GAP_ROUNDING = 8
 N_DIAG = 9
-N_OUT = OUT_DIAG + N_DIAG  # 83
+N_OUT = OUT_DIAG + N_DIAG  # 84
 
 # --- return codes ---
 OK = 0
@@ -934,6 +934,12 @@ def _post(P: np.ndarray, k: np.ndarray, n_eq: int, n_rows: int, mats: np.ndarray
             u[i] += lam_g[n_eq + r] * normals[r, i]
     if planar:
         u[2] += lam_g[n_eq - 1]
+    for i in range(3):  # u[3 + i]: the magnitudes u[i] sums (for B's rounding)
+        u[3 + i] = abs(2.0 * (v[i] / delta - normals[n_rows - 1, i]) / delta)
+        for r in range(n_rows):
+            u[3 + i] += abs(lam_g[n_eq + r] * normals[r, i])
+    if planar:
+        u[5] += abs(lam_g[n_eq - 1])
     kkt = 0.0
     gap = 0.0
     gap_rounding = 0.0  # sum_j w_j (the magnitudes the residual res_j sums), times GAP_ROUNDING below
@@ -943,12 +949,7 @@ def _post(P: np.ndarray, k: np.ndarray, n_eq: int, n_rows: int, mats: np.ndarray
         size = abs(2.0 * mu * x[j]) + abs(lam_x[j])
         for i in range(3):
             res += P[_P_J + 6 * i + j] * u[i]
-            u_size = abs(2.0 * (v[i] / delta - normals[n_rows - 1, i]) / delta)
-            for r in range(n_rows):
-                u_size += abs(lam_g[n_eq + r] * normals[r, i])
-            if planar and i == 2:
-                u_size += abs(lam_g[n_eq - 1])
-            size += abs(P[_P_J + 6 * i + j]) * u_size
+            size += abs(P[_P_J + 6 * i + j]) * u[3 + i]
         if hold:
             for i in range(3):
                 res += P[_P_J + 6 * (3 + i) + j] * lam_g[i]
